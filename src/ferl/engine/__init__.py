@@ -1,1 +1,10 @@
-"""ferl.engine."""
+"""Compiled learning loops: whole learning runs in Numba, on the environments' own compiled dynamics.
+
+:func:`run` is the entry point: it takes a :class:`ferl.agents.SarsaLambda` and an environment made with
+``gym.make`` and runs learning episodes in chunks, using the compiled loop of the environment's task when
+there is one and the agent's Python loop otherwise. Both give the same episodes.
+"""
+
+from ferl.engine.runner import run
+
+__all__ = ["run"]

@@ -1,0 +1,268 @@
+"""Gradient-descent Sarsa(lambda) with softmax action selection (paper sections 2.1-2.3).
+
+``sarsa_step`` is the whole learning rule of one transition, compiled, in the paper's notation:
+
+    delta_t = r_t + gamma * Q_t(s_{t+1}, a_{t+1}) - Q_t(s_t, a_t)          (eq. 2 / 8)
+    e_t     = gamma * lambda * e_{t-1} + grad_theta Q_t(s_t, a_t)          (eq. 3 / 9, 10, 15)
+    theta   = theta + alpha * delta_t * e_t                                 (eq. 1 / 7)
+
+with a_{t+1} drawn from the Boltzmann distribution of eq. 13 at the temperature of eq. 14. Both Q values
+use the current parameters theta_t, so Q_t(s_t, a_t) is recomputed after the previous update. The same
+kernel serves :class:`SarsaLambda` (a Python loop over any Gymnasium environment) and the compiled episode
+loops of ``ferl.engine``, so the two give identical episodes for the same random streams.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ferl.agents import traces as tr_
+from ferl.approximators.base import ActionValueFunction, as_sparse
+from ferl.approximators.free_energy import fe_action_value, fe_hidden, fe_state_terms
+from ferl.approximators.neural_net import nn_action_value, nn_hidden
+
+FREE_ENERGY = 0
+NEURAL_NET = 1
+
+
+def temperature(tau0, tauk, episode):
+    """Hyperbolic temperature schedule tau(i) = tau0 / (1 + tauk * i) of eq. 14."""
+    return tau0 / (1.0 + tauk * episode)
+
+
+@njit(cache=True)
+def softmax_sample(q, tau, rng):
+    """Draw an action from P(a|s) proportional to exp(Q(s, a) / tau) (eq. 13) with one uniform draw.
+
+    Returns -1 when the values are not finite (a diverged learner).
+    """
+    n = q.shape[0]
+    m = q[0]
+    for a in range(1, n):
+        if q[a] > m:
+            m = q[a]
+    if not math.isfinite(m):
+        return -1
+    total = 0.0
+    for a in range(n):
+        total += math.exp((q[a] - m) / tau)
+    u = rng.random() * total
+    acc = 0.0
+    for a in range(n - 1):
+        acc += math.exp((q[a] - m) / tau)
+        if u < acc:
+            return a
+    return n - 1
+
+
+@njit(cache=True)
+def q_values(kind, W, head, b_state, b_action, b_hidden, scale, tr, idx, val, nnz, x, q):
+    """Q_t(s, a) for all actions under the learner's current (lazy) parameters; ``x`` is K scratch."""
+    beta = tr.scalars[1]
+    if kind == FREE_ENERGY:
+        bias = fe_state_terms(W, b_state, b_hidden, idx, val, nnz, tr.E_w, tr.E_bs, beta, x)
+        for a in range(q.shape[0]):
+            q[a] = fe_action_value(head, b_action, scale, x, bias, a)
+    else:
+        nn_hidden(W, idx, val, nnz, tr.E_w, beta, x)
+        for a in range(q.shape[0]):
+            q[a] = nn_action_value(head, x, a)
+
+
+@njit(cache=True)
+def select_action(kind, W, head, b_state, b_action, b_hidden, scale, tr, idx, val, nnz, tau, rng, work, q):
+    """Softmax action for state ``(idx, val)`` (eq. 13); used at the start of each episode."""
+    q_values(kind, W, head, b_state, b_action, b_hidden, scale, tr, idx, val, nnz, work[0], q)
+    return softmax_sample(q, tau, rng)
+
+
+@njit(cache=True)
+def sarsa_step(
+    kind, W, head, b_state, b_action, b_hidden, scale, tr,
+    idx, val, nnz, action, reward, terminal, nidx, nval, nnnz,
+    gamma, lam, alpha, tau, rng, work, q,
+):  # fmt: skip
+    """Learn from one transition (s_t, a_t, r_t, s_{t+1}) and return ``(a_{t+1}, delta_t)``.
+
+    ``work`` is (3, K) float64 scratch and ``q`` (N_a,) scratch. When ``terminal`` the next state is not
+    read and a_{t+1} = -1. A non-finite delta (or non-finite Q) returns before any parameter changes, with
+    a_{t+1} = -1, so the caller can stop a diverged run with its last finite parameters.
+    """
+    x = work[0]
+    h = work[1]
+    row_grad = work[2]
+    beta = tr.scalars[1]
+    # Q_t(s_t, a_t) and the gradient factors of eq. 10 / 15 under the current parameters.
+    if kind == FREE_ENERGY:
+        bias = fe_state_terms(W, b_state, b_hidden, idx, val, nnz, tr.E_w, tr.E_bs, beta, x)
+        q_sa = fe_action_value(head, b_action, scale, x, bias, action)
+        fe_hidden(head, x, action, h)
+        for k in range(h.shape[0]):
+            row_grad[k] = h[k] / scale
+    else:
+        nn_hidden(W, idx, val, nnz, tr.E_w, beta, h)
+        q_sa = nn_action_value(head, h, action)
+        for k in range(h.shape[0]):
+            row_grad[k] = h[k] * (1.0 - h[k]) * head[k, action]
+    # a_{t+1} from the softmax policy, and the TD error (eq. 2 / 8).
+    next_action = -1
+    q_next = 0.0
+    if not terminal:
+        q_values(kind, W, head, b_state, b_action, b_hidden, scale, tr, nidx, nval, nnnz, x, q)
+        next_action = softmax_sample(q, tau, rng)
+        if next_action < 0:
+            return -1, math.nan
+        q_next = q[next_action]
+    delta = reward + gamma * q_next - q_sa
+    if not math.isfinite(delta):
+        return -1, delta
+    # e_t = gamma*lambda*e_{t-1} + grad Q_t(s_t, a_t)  (eq. 3 / 9).
+    tr_.decay(tr, gamma * lam)
+    if kind == FREE_ENERGY:
+        tr_.add_input_gradient(W, b_state, tr, idx, val, nnz, row_grad, 1.0 / scale)
+        for k in range(h.shape[0]):
+            tr.E_head[action, k] += h[k] / scale
+            tr.E_bh[k] += h[k] / scale
+        tr.E_ba[action] += 1.0 / scale
+    else:
+        tr_.add_input_gradient(W, b_state, tr, idx, val, nnz, row_grad, 0.0)
+        for k in range(h.shape[0]):
+            tr.E_head[k, action] += h[k]
+    # theta_{t+1} = theta_t + alpha * delta_t * e_t  (eq. 1 / 7).
+    tr_.apply_update(head, b_action, b_hidden, tr, alpha * delta)
+    if tr.scalars[0] < tr_.FOLD_BELOW:
+        tr_.fold(W, b_state, tr, False)
+    return next_action, delta
+
+
+def kernel_params(approximator: ActionValueFunction):
+    """The parameter arrays in the order the kernels take them: W, head, b_state, b_action, b_hidden."""
+    p = approximator.params
+    W = p["W"]
+    empty = np.zeros(0, dtype=W.dtype)
+    if approximator.kind == FREE_ENERGY:
+        return W, p["U"], p["b_state"], p["b_action"], p["b_hidden"]
+    return W, p["V"], empty, empty, empty
+
+
+class DivergedError(RuntimeError):
+    """The TD error or an action value became NaN or infinite."""
+
+    def __init__(self, episode):
+        super().__init__(f"learning diverged (NaN or inf in Q) in episode {episode}")
+        self.episode = episode
+
+
+def _check_rate(name, value, low, high, low_open=False):
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    ok = ok and (value > low if low_open else value >= low) and value <= high
+    if not ok:
+        bound = "(" if low_open else "["
+        raise ValueError(f"{name} must be a number in {bound}{low}, {high}], got {value!r}")
+    return float(value)
+
+
+class SarsaLambda:
+    """Gradient-descent Sarsa(lambda) with accumulating traces and softmax exploration (eq. 1-3, 7-14).
+
+    Parameters
+    ----------
+    approximator : FreeEnergyQ or NeuralNetQ
+        The action-value function; its ``params`` are updated in place.
+    alpha, gamma, lam : float
+        Learning rate, discount factor, trace-decay rate (Table 1: e.g. 0.01*Z or 0.001, 0.96, 0.8).
+    tau0, tauk : float
+        Initial temperature and discount rate of the schedule tau(i) = tau0 / (1 + tauk*i) (eq. 14), i the
+        episode index.
+    seed : int or numpy Generator, optional
+        Seed of the action-selection random stream.
+
+    Traces are reset at the start of every episode. :meth:`learn` runs on any Gymnasium environment with a
+    flat observation vector and a ``Discrete`` action space.
+    """
+
+    def __init__(self, approximator, *, alpha, gamma, lam, tau0, tauk, seed=None):
+        if not isinstance(approximator, ActionValueFunction):
+            raise ValueError(f"approximator must be a FreeEnergyQ or NeuralNetQ, got {approximator!r}")
+        self.approximator = approximator
+        self.alpha = _check_rate("alpha", alpha, 0.0, math.inf, low_open=True)
+        self.gamma = _check_rate("gamma", gamma, 0.0, 1.0)
+        self.lam = _check_rate("lam", lam, 0.0, 1.0)
+        self.tau0 = _check_rate("tau0", tau0, 0.0, math.inf, low_open=True)
+        self.tauk = _check_rate("tauk", tauk, 0.0, math.inf)
+        self.rng = np.random.default_rng(seed)
+        self.episodes_done = 0
+        self.traces = tr_.make_traces(approximator.params)
+        k = approximator.n_hidden
+        self._work = np.zeros((3, k))
+        self._q = np.zeros(approximator.n_actions)
+
+    def temperature(self, episode=None):
+        """tau(i) of eq. 14 for episode ``i`` (default: the next episode to run)."""
+        return temperature(self.tau0, self.tauk, self.episodes_done if episode is None else episode)
+
+    def _args(self):
+        a = self.approximator
+        return (a.kind, *kernel_params(a), a.scale, self.traces)
+
+    def act(self, state, tau=None):
+        """A softmax action for ``state`` at temperature ``tau`` (default: the current schedule value)."""
+        idx, val = as_sparse(state, self.approximator.n_inputs)
+        tau = self.temperature() if tau is None else tau
+        return int(select_action(*self._args(), idx, val, idx.size, tau, self.rng, self._work, self._q))
+
+    def run_episode(self, env, seed=None):
+        """Run and learn from one episode; returns ``{"episode", "reward", "steps", "tau"}``.
+
+        Raises :class:`DivergedError` (with the parameters of the last finite step) if Q becomes NaN/inf.
+        """
+        episode = self.episodes_done
+        tau = self.temperature(episode)
+        n_actions = self.approximator.n_actions
+        obs, _ = env.reset(seed=seed)
+        idx, val = as_sparse(obs, self.approximator.n_inputs)
+        action = self.act(obs, tau)
+        if action < 0:
+            raise DivergedError(episode)
+        total, steps = 0.0, 0
+        args = self._args()
+        try:
+            while True:
+                obs, reward, terminated, truncated, _ = env.step(action)
+                steps += 1
+                total += float(reward)
+                nidx, nval = as_sparse(obs, self.approximator.n_inputs)
+                next_action, delta = sarsa_step(
+                    *args, idx, val, idx.size, action, float(reward), bool(terminated),
+                    nidx, nval, nidx.size, self.gamma, self.lam, self.alpha, tau, self.rng,
+                    self._work, self._q,
+                )  # fmt: skip
+                if not math.isfinite(delta):
+                    raise DivergedError(episode)
+                if terminated or truncated:
+                    break
+                if not 0 <= next_action < n_actions:
+                    raise DivergedError(episode)
+                idx, val, action = nidx, nval, next_action
+        finally:
+            tr_.fold(args[1], args[3], self.traces, True)
+        self.episodes_done += 1
+        return {"episode": episode, "reward": total, "steps": steps, "tau": tau}
+
+    def learn(self, env, n_episodes, *, seed=None, callback=None):
+        """Run ``n_episodes`` learning episodes; ``seed`` seeds the environment's first reset.
+
+        ``callback(record)`` is called after each episode. Returns the list of per-episode records.
+        """
+        if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 0:
+            raise ValueError(f"n_episodes must be an integer >= 0, got {n_episodes!r}")
+        records = []
+        for i in range(n_episodes):
+            record = self.run_episode(env, seed=seed if i == 0 else None)
+            records.append(record)
+            if callback is not None:
+                callback(record)
+        return records

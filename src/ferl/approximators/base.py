@@ -1,0 +1,123 @@
+"""What every action-value function of ferl shares: argument checks, sparse states, saving and loading."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+
+def as_sparse(state, n_inputs):
+    """``(indices, values)`` of the nonzero entries of a flat state vector of length ``n_inputs``.
+
+    The states of both tasks are binary images (plus three proximity values for the robot) that are mostly
+    zeros; every kernel works on this sparse form, so the cost of a step grows with the active inputs only.
+    """
+    s = np.asarray(state, dtype=np.float64)
+    if s.ndim != 1 or s.shape[0] != n_inputs:
+        raise ValueError(f"state must be a flat vector of length {n_inputs}, got shape {s.shape}")
+    if not np.all(np.isfinite(s)):
+        raise ValueError("state contains NaN or infinite values")
+    idx = np.flatnonzero(s)
+    return idx.astype(np.int64), s[idx]
+
+
+def check_positive_int(name, value):
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+class ActionValueFunction:
+    """Base of :class:`FreeEnergyQ` and :class:`NeuralNetQ`: Q(s, .) for a flat state, discrete actions."""
+
+    kind: int  # which compiled kernels the learner uses for this approximator
+
+    def __init__(self, n_inputs, n_actions, n_hidden, seed):
+        self.n_inputs = check_positive_int("n_inputs", n_inputs)
+        self.n_actions = check_positive_int("n_actions", n_actions)
+        self.n_hidden = check_positive_int("n_hidden", n_hidden)
+        self._init_rng = np.random.default_rng(seed)
+        self.params: dict[str, np.ndarray] = {}
+
+    @staticmethod
+    def _check_nonnegative(name, value):
+        if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
+            raise ValueError(f"{name} must be a number >= 0, got {value!r}")
+        return float(value)
+
+    def _check_action(self, action):
+        if isinstance(action, bool) or not isinstance(action, int | np.integer):
+            raise ValueError(f"action must be an integer in 0..{self.n_actions - 1}, got {action!r}")
+        if not 0 <= action < self.n_actions:
+            raise ValueError(f"action must be an integer in 0..{self.n_actions - 1}, got {action!r}")
+        return int(action)
+
+    @property
+    def scale(self):  # overridden by FreeEnergyQ; NNRL has no scale (Z = 1)
+        return getattr(self, "_scale", 1.0)
+
+    @scale.setter
+    def scale(self, value):
+        self._scale = float(value)
+
+    def greedy_action(self, state):
+        """argmax_a Q(s, a) (ties go to the lowest action index)."""
+        return int(np.argmax(self.values(state)))
+
+    def astype(self, dtype):
+        """Cast the parameters in place (``float64`` is exact; ``float32`` is the fast mode)."""
+        for name, arr in self.params.items():
+            self.params[name] = np.ascontiguousarray(arr, dtype=dtype)
+        return self
+
+    def _extra_state(self):
+        return {}
+
+    def save(self, path):
+        """Write the parameters and shape to an ``.npz`` file that :func:`load_approximator` reads back.
+
+        The file is written under a temporary name and renamed, so an interrupted save leaves no file
+        that looks complete.
+        """
+        path = Path(path)
+        meta = {
+            "class": type(self).__name__,
+            "n_inputs": self.n_inputs,
+            "n_actions": self.n_actions,
+            "n_hidden": self.n_hidden,
+            **self._extra_state(),
+        }
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as f:
+            np.savez(f, __meta__=np.array(json.dumps(meta)), **self.params)
+        os.replace(tmp, path)
+
+
+def load_approximator(path):
+    """Read a file written by ``save`` back into a :class:`FreeEnergyQ` or :class:`NeuralNetQ`."""
+    from ferl.approximators.free_energy import FreeEnergyQ
+    from ferl.approximators.neural_net import NeuralNetQ
+
+    classes = {"FreeEnergyQ": FreeEnergyQ, "NeuralNetQ": NeuralNetQ}
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["__meta__"]))
+            arrays = {k: data[k] for k in data.files if k != "__meta__"}
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such parameter file") from None
+    except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a ferl parameter file ({exc})") from None
+    cls = classes.get(meta.get("class"))
+    if cls is None:
+        raise ValueError(f"{path}: unknown approximator class {meta.get('class')!r}")
+    kwargs = {"scale": meta["scale"]} if cls is FreeEnergyQ else {}
+    model = cls(meta["n_inputs"], meta["n_actions"], meta["n_hidden"], seed=0, **kwargs)
+    for name, arr in model.params.items():
+        if name not in arrays or arrays[name].shape != arr.shape:
+            raise ValueError(f"{path}: parameter {name!r} missing or of the wrong shape")
+        model.params[name] = np.ascontiguousarray(arrays[name])
+    return model

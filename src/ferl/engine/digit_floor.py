@@ -1,0 +1,70 @@
+"""The compiled learning loop for the digit floor: whole episodes of environment, policy and learning.
+
+It reads the environment's own tables, images and random generator (``DigitFloorEnv``) and calls the
+same compiled pieces that the Gymnasium interface and :class:`ferl.agents.SarsaLambda` use
+(``floor_step``, ``draw_episode_images``, ``select_action``, ``sarsa_step``), in the same order, so a run
+here gives exactly the episodes of ``SarsaLambda.learn`` on the same seeds, only without Python in the loop.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ferl.agents import traces as tr_
+from ferl.agents.sarsa import sarsa_step, select_action
+from ferl.envs.digit_floor import START_DIGIT, draw_episode_images, floor_step
+
+
+@njit(cache=True)
+def run_digit_floor(
+    kind, W, head, b_state, b_action, b_hidden, scale, tr,
+    next_state, reward_table, terminal_table, active_idx, active_count, choice, env_rng, max_steps,
+    gamma, lam, alpha, tau0, tauk, first_episode, n_episodes, draw_first, agent_rng, work, q,
+    out_reward, out_steps, out_tau,
+):  # fmt: skip
+    """Run ``n_episodes`` episodes; returns how many finished (fewer when learning diverged).
+
+    ``draw_first`` is False when the environment was just reset (its episode images already drawn).
+    """
+    ones = np.ones(active_idx.shape[2])
+    n_images = active_idx.shape[1]
+    for e in range(n_episodes):
+        episode = first_episode + e
+        tau = tau0 / (1.0 + tauk * episode)  # eq. 14
+        if e > 0 or draw_first:
+            draw_episode_images(env_rng, n_images, choice)
+        state = START_DIGIT - 1
+        idx = active_idx[state, choice[state]]
+        nnz = active_count[state, choice[state]]
+        action = select_action(
+            kind, W, head, b_state, b_action, b_hidden, scale, tr, idx, ones, nnz, tau, agent_rng, work, q
+        )
+        if action < 0:
+            return e
+        total = 0.0
+        steps = 0
+        while True:
+            nstate, reward, terminated = floor_step(next_state, reward_table, terminal_table, state, action)
+            steps += 1
+            total += reward
+            nidx = active_idx[nstate, choice[nstate]]
+            nnnz = active_count[nstate, choice[nstate]]
+            next_action, delta = sarsa_step(
+                kind, W, head, b_state, b_action, b_hidden, scale, tr,
+                idx, ones, nnz, action, reward, terminated, nidx, ones, nnnz,
+                gamma, lam, alpha, tau, agent_rng, work, q,
+            )  # fmt: skip
+            if not math.isfinite(delta):
+                tr_.fold(W, b_state, tr, True)
+                return e
+            if terminated or steps >= max_steps:
+                break
+            state, idx, nnz, action = nstate, nidx, nnnz, next_action
+        tr_.fold(W, b_state, tr, True)
+        out_reward[e] = total
+        out_steps[e] = steps
+        out_tau[e] = tau
+    return n_episodes
