@@ -1,0 +1,163 @@
+"""Run configurations: the paper's Table 1 settings per task and method, every one overridable.
+
+``resolve_config(task, method, **overrides)`` returns a :class:`RunConfig` with every value filled in and
+checked, so a run's ``run.json`` records exactly what ran. Values left ``None`` take the paper's settings:
+
+==========  ==============  =========  =========
+setting     scaled FERL     FERL       NNRL
+==========  ==============  =========  =========
+alpha       0.01 * Z        0.001      0.001
+gamma       0.96 (grid), 0.98 (robot)
+lambda      0.8
+K           20 hidden nodes
+Z           sqrt(N_s)       1          (none)
+tau0        0.5 (robot: 0.5 for all; grid default schedule 0.5)
+tauk        0.01 (robot: 0.01 scaled FERL, 0.002 FERL and NNRL; grid default 0.01)
+==========  ==============  =========  =========
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+TASKS = ("gridworld", "robot")
+METHODS = ("scaled-ferl", "ferl", "nnrl")
+DTYPES = ("float64", "float32")
+
+#: Table 1 and section 3 of the paper.
+GAMMA = {"gridworld": 0.96, "robot": 0.98}
+LAMBDA = 0.8
+HIDDEN = 20
+ROBOT_TAUK = {"scaled-ferl": 0.01, "ferl": 0.002, "nnrl": 0.002}
+DEFAULT_TAU0 = 0.5
+GRIDWORLD_DEFAULT_TAUK = 0.01
+DEFAULT_EPISODES = {"gridworld": 10_000, "robot": 2_000}
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One learning run, fully resolved. Build it with :func:`resolve_config`."""
+
+    task: str
+    method: str
+    episodes: int
+    seed: int
+    tau0: float
+    tauk: float
+    alpha: float
+    gamma: float
+    lam: float
+    hidden: int
+    scale: float | None  # Z; None for NNRL
+    dtype: str = "float64"
+    bias_init_std: float = 0.0
+    env_kwargs: dict = field(default_factory=dict)
+
+    def to_dict(self):
+        return dataclasses.asdict(self)
+
+
+def _number(name, value, *, low=-math.inf, high=math.inf, low_open=False, integer=False):
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    if integer and value != int(value):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    too_low = value <= low if low_open else value < low
+    if too_low or value > high:
+        lo = "(" if low_open else "["
+        raise ValueError(f"{name} must be in {lo}{low}, {high}], got {value!r}")
+    return int(value) if integer else float(value)
+
+
+def n_inputs_for(task, env_kwargs):
+    """N_s: 784 for the digit floor, 738 * (5 + G) + 3 for the robot task with G goals."""
+    if task == "gridworld":
+        return 784
+    n_goals = env_kwargs.get("n_goals", 4)
+    return 738 * (5 + int(n_goals)) + 3
+
+
+def resolve_config(
+    task,
+    method,
+    *,
+    episodes=None,
+    seed=0,
+    tau0=None,
+    tauk=None,
+    alpha=None,
+    gamma=None,
+    lam=None,
+    hidden=None,
+    scale=None,
+    dtype="float64",
+    bias_init_std=0.0,
+    env_kwargs=None,
+):
+    """Fill in the paper's settings for ``task`` and ``method`` and validate every value.
+
+    Raises ``ValueError`` naming the first bad parameter.
+    """
+    if task not in TASKS:
+        raise ValueError(f"task must be one of {', '.join(TASKS)}, got {task!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if dtype not in DTYPES:
+        raise ValueError(f"dtype must be one of {', '.join(DTYPES)}, got {dtype!r}")
+    env_kwargs = dict(env_kwargs or {})
+    episodes = DEFAULT_EPISODES[task] if episodes is None else episodes
+    episodes = _number("episodes", episodes, low=1, integer=True)
+    seed = _number("seed", seed, low=0, high=2**63 - 1, integer=True)
+    if tau0 is None:
+        tau0 = DEFAULT_TAU0
+    if tauk is None:
+        tauk = ROBOT_TAUK[method] if task == "robot" else GRIDWORLD_DEFAULT_TAUK
+    tau0 = _number("tau0", tau0, low=0.0, low_open=True)
+    tauk = _number("tauk", tauk, low=0.0)
+    gamma = _number("gamma", GAMMA[task] if gamma is None else gamma, low=0.0, high=1.0)
+    lam = _number("lam", LAMBDA if lam is None else lam, low=0.0, high=1.0)
+    hidden = _number("hidden", HIDDEN if hidden is None else hidden, low=1, integer=True)
+    bias_init_std = _number("bias_init_std", bias_init_std, low=0.0)
+    n_inputs = n_inputs_for(task, env_kwargs)
+    if method == "nnrl":
+        if scale is not None:
+            raise ValueError("scale applies to the free-energy methods only, not to nnrl")
+        if bias_init_std:
+            raise ValueError("bias_init_std applies to the free-energy methods only (NNRL has no biases)")
+    elif scale is None:
+        scale = math.sqrt(n_inputs) if method == "scaled-ferl" else 1.0
+    elif scale == "sqrt_inputs":
+        scale = math.sqrt(n_inputs)
+    if scale is not None:
+        scale = _number("scale", scale, low=0.0, low_open=True)
+    if alpha is None:
+        alpha = 0.01 * scale if method == "scaled-ferl" else 0.001
+    alpha = _number("alpha", alpha, low=0.0, low_open=True)
+    return RunConfig(
+        task=task,
+        method=method,
+        episodes=episodes,
+        seed=seed,
+        tau0=tau0,
+        tauk=tauk,
+        alpha=alpha,
+        gamma=gamma,
+        lam=lam,
+        hidden=hidden,
+        scale=scale,
+        dtype=dtype,
+        bias_init_std=bias_init_std,
+        env_kwargs=env_kwargs,
+    )
+
+
+def derive_seeds(seed):
+    """Independent seeds for the environment, the weight initialisation and the policy, from one run seed."""
+    env_seed, init_seed, policy_seed = np.random.SeedSequence(seed).generate_state(3)
+    return int(env_seed), int(init_seed), int(policy_seed)

@@ -1,0 +1,135 @@
+"""One learning run from a :class:`RunConfig`: build the task and the learner, learn, evaluate, save."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import ferl
+from ferl.agents.sarsa import DivergedError, SarsaLambda
+from ferl.analysis.curves import plot_learning_curve
+from ferl.analysis.digit_floor import evaluate_greedy
+from ferl.approximators.free_energy import FreeEnergyQ
+from ferl.approximators.neural_net import NeuralNetQ
+from ferl.engine import run as run_engine
+from ferl.experiments import results
+from ferl.experiments.config import RunConfig, derive_seeds
+
+ENV_IDS = {"gridworld": "ferl/DigitFloor-v0", "robot": "ferl/VisualNavigation-v0"}
+
+
+@dataclass
+class RunResult:
+    """What a run produced: the per-episode records, its summary (``run.json``), the learned model."""
+
+    records: dict
+    summary: dict
+    approximator: object
+    env: object
+
+
+def make_env(config: RunConfig, **extra):
+    """The Gymnasium environment of the run's task, with the run's environment options."""
+    return gym.make(ENV_IDS[config.task], **config.env_kwargs, **extra)
+
+
+def make_approximator(config: RunConfig, n_inputs, n_actions, init_seed):
+    if config.method == "nnrl":
+        model = NeuralNetQ(n_inputs, n_actions, config.hidden, seed=init_seed)
+    else:
+        model = FreeEnergyQ(
+            n_inputs,
+            n_actions,
+            config.hidden,
+            scale=config.scale,
+            seed=init_seed,
+            bias_init_std=config.bias_init_std,
+        )
+    return model.astype(np.dtype(config.dtype))
+
+
+def make_agent(config: RunConfig):
+    """Environment, approximator and Sarsa(lambda) learner of a run, seeded from ``config.seed``."""
+    env = make_env(config)
+    env_seed, init_seed, policy_seed = derive_seeds(config.seed)
+    n_inputs = int(np.prod(env.observation_space.shape))
+    model = make_approximator(config, n_inputs, int(env.action_space.n), init_seed)
+    agent = SarsaLambda(
+        model,
+        alpha=config.alpha,
+        gamma=config.gamma,
+        lam=config.lam,
+        tau0=config.tau0,
+        tauk=config.tauk,
+        seed=policy_seed,
+    )
+    return env, agent, env_seed
+
+
+def summarize(config, records, extra):
+    reward = np.asarray(records["reward"])
+    steps = np.asarray(records["steps"])
+    last = slice(max(0, reward.size - 100), reward.size)
+    return {
+        "config": config.to_dict(),
+        "seed": config.seed,
+        "episodes_done": int(reward.size),
+        "total_steps": int(steps.sum()),
+        "final_mean_reward": float(reward[last].mean()) if reward.size else math.nan,
+        "final_mean_steps": float(steps[last].mean()) if steps.size else math.nan,
+        "ferl_version": ferl.__version__,
+        **extra,
+    }
+
+
+def train(config: RunConfig, out_dir=None, *, on_progress=None, chunk=500):
+    """Run one learning run; write its files into ``out_dir`` when given.
+
+    ``on_progress(records)`` is called every ``chunk`` episodes with the records so far. A run that
+    diverges stops there and is reported with ``diverged`` and ``diverged_episode`` in its summary.
+    """
+    directory = results.start_run_dir(out_dir) if out_dir is not None else None
+    env, agent, env_seed = make_agent(config)
+    diverged_at = None
+    start = time.perf_counter()
+    try:
+        records = run_engine(agent, env, config.episodes, seed=env_seed, chunk=chunk, on_chunk=on_progress)
+    except DivergedError as err:
+        records = getattr(err, "records", None) or {
+            k: np.zeros(0) for k in ("episode", "reward", "steps", "tau")
+        }
+        diverged_at = err.episode
+    wall = time.perf_counter() - start
+    extra = {
+        "wall_seconds": wall,
+        "diverged": diverged_at is not None,
+        "diverged_episode": diverged_at,
+        "data_source": getattr(env.unwrapped, "data_source", "simulation"),
+    }
+    if config.task == "gridworld" and diverged_at is None:
+        evaluation = evaluate_greedy(agent.approximator, env)
+        extra["success"] = evaluation.success
+        extra["greedy_optimal_fraction"] = evaluation.optimal_fraction
+    elif config.task == "gridworld":
+        extra["success"] = False
+        extra["greedy_optimal_fraction"] = 0.0
+    summary = summarize(config, records, extra)
+    if directory is not None:
+        save_run(directory, config, records, summary, agent.approximator)
+    return RunResult(records, summary, agent.approximator, env)
+
+
+def save_run(directory: Path, config, records, summary, approximator):
+    """Write the run's files, ``run.json`` last (its presence marks the run as complete)."""
+    results.write_episodes(directory / results.EPISODES_FILE, records)
+    approximator.save(directory / results.PARAMS_FILE)
+    if len(records["reward"]):
+        tmp = directory / f".{results.CURVE_FILE}.tmp.png"
+        plot_learning_curve(records, tmp, title=f"{config.method} on the {config.task}, seed {config.seed}")
+        tmp.replace(directory / results.CURVE_FILE)
+    results.write_json(directory / results.RUN_FILE, summary)
