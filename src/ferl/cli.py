@@ -40,7 +40,7 @@ class Dtype(enum.StrEnum):
 
 
 def fail(message: str):
-    err_console.print(f"[bold red]error:[/] {message}", highlight=False)
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
 
 

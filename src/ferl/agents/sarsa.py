@@ -21,7 +21,7 @@ from numba import njit
 
 from ferl.agents import traces as tr_
 from ferl.approximators.base import ActionValueFunction, as_sparse
-from ferl.approximators.free_energy import fe_action_value, fe_hidden, fe_state_terms
+from ferl.approximators.free_energy import fe_action_value, fe_state_terms, fe_value_and_hidden
 from ferl.approximators.neural_net import nn_action_value, nn_hidden
 
 FREE_ENERGY = 0
@@ -52,7 +52,7 @@ def softmax_sample(q, tau, rng):
     u = rng.random() * total
     acc = 0.0
     for a in range(n - 1):
-        acc += math.exp((q[a] - m) / tau)
+        acc += math.exp((q[a] - m) / tau)  # recomputed: cheaper than a scratch array for 4-5 actions
         if u < acc:
             return a
     return n - 1
@@ -98,8 +98,7 @@ def sarsa_step(
     # Q_t(s_t, a_t) and the gradient factors of eq. 10 / 15 under the current parameters.
     if kind == FREE_ENERGY:
         bias = fe_state_terms(W, b_state, b_hidden, idx, val, nnz, tr.E_w, tr.E_bs, beta, x)
-        q_sa = fe_action_value(head, b_action, scale, x, bias, action)
-        fe_hidden(head, x, action, h)
+        q_sa = fe_value_and_hidden(head, b_action, scale, x, bias, action, h)
         for k in range(h.shape[0]):
             row_grad[k] = h[k] / scale
     else:

@@ -86,6 +86,23 @@ def fe_hidden(U, x, a, h):
         h[k] = sigmoid(x[k] + U[a, k])
 
 
+@njit(cache=True)
+def fe_value_and_hidden(U, b_action, scale, x, bias, a, h):
+    """``fe_action_value`` and ``fe_hidden`` in one pass: one exponential per hidden node."""
+    total = bias + b_action[a]
+    for k in range(x.shape[0]):
+        z = x[k] + U[a, k]
+        if z > 0.0:
+            e = math.exp(-z)
+            total += z + math.log1p(e)
+            h[k] = 1.0 / (1.0 + e)
+        else:
+            e = math.exp(z)
+            total += math.log1p(e)
+            h[k] = e / (1.0 + e)
+    return total / scale
+
+
 def free_energy_eq4(W, U, b_state, b_action, b_hidden, s, a):
     """Eq. 4 written out term by term (NumPy, dense), the reference for the compiled closed form."""
     a_vec = np.zeros(U.shape[0])

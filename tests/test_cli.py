@@ -1,0 +1,84 @@
+"""The command line as a user meets it: exit codes, one-line errors, the files of a run."""
+
+import gzip
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from ferl.cli import app
+
+runner = CliRunner()
+
+
+def invoke(*args):
+    return runner.invoke(app, list(args))
+
+
+def test_train_gridworld_smoke(tmp_path):
+    result = invoke(
+        "train", "gridworld", "--episodes", "30", "--seed", "2", "--out", str(tmp_path), "--no-progress"
+    )
+    assert result.exit_code == 0, result.output
+    assert "run summary" in result.output
+    summary = json.loads((tmp_path / "run.json").read_text())
+    assert summary["episodes_done"] == 30
+    assert summary["config"]["method"] == "scaled-ferl"
+
+
+@pytest.mark.parametrize("method", ["ferl", "nnrl"])
+def test_train_other_methods_with_overrides(tmp_path, method):
+    result = invoke(
+        "train", "gridworld", "--method", method, "--episodes", "10", "--alpha", "0.002",
+        "--gamma", "0.9", "--lam", "0.7", "--hidden", "8", "--tau0", "1", "--tauk", "0.001",
+        "--out", str(tmp_path), "--no-progress",
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    config = json.loads((tmp_path / "run.json").read_text())["config"]
+    assert (config["alpha"], config["gamma"], config["lam"], config["hidden"]) == (0.002, 0.9, 0.7, 8)
+    assert (config["tau0"], config["tauk"]) == (1.0, 0.001)
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--episodes", "-3"], "episodes"),
+        (["--tau0", "0"], "tau0"),
+        (["--tau0", "-1"], "tau0"),
+        (["--scale", "abc"], "--scale"),
+        (["--method", "nnrl", "--scale", "2"], "scale"),
+    ],
+)
+def test_bad_values_give_one_line_errors(tmp_path, args, needle):
+    result = invoke("train", "gridworld", *args, "--out", str(tmp_path), "--no-progress")
+    assert result.exit_code == 2
+    assert needle in result.output
+    assert "Traceback" not in result.output
+    assert not (tmp_path / "run.json").exists()
+
+
+def test_unknown_method_is_rejected(tmp_path):
+    result = invoke("train", "gridworld", "--method", "sarsa", "--out", str(tmp_path))
+    assert result.exit_code == 2
+    assert "sarsa" in result.output
+
+
+def test_corrupt_mnist_file_is_named(tmp_path):
+    images = tmp_path / "train-images-idx3-ubyte.gz"
+    labels = tmp_path / "train-labels-idx1-ubyte.gz"
+    images.write_bytes(gzip.compress(b"\x00\x00\x08\x03" + b"\x00" * 10))
+    labels.write_bytes(gzip.compress(b"\x00\x00\x08\x01" + b"\x00" * 10))
+    result = invoke(
+        "train", "gridworld", "--mnist", str(tmp_path), "--episodes", "5", "--out", str(tmp_path / "r")
+    )
+    assert result.exit_code == 2
+    assert "train-images-idx3-ubyte" in result.output
+    assert "Traceback" not in result.output
+
+
+def test_bench_prints_steps_per_second():
+    result = invoke("bench", "--episodes", "20")
+    assert result.exit_code == 0, result.output
+    for method in ("scaled-ferl", "ferl", "nnrl"):
+        assert method in result.output
+    assert "steps/s" in result.output
