@@ -133,3 +133,29 @@ def save_run(directory: Path, config, records, summary, approximator):
         plot_learning_curve(records, tmp, title=f"{config.method} on the {config.task}, seed {config.seed}")
         tmp.replace(directory / results.CURVE_FILE)
     results.write_json(directory / results.RUN_FILE, summary)
+
+
+@dataclass
+class StoredRun:
+    """A finished run read back from its directory, with its environment rebuilt as it was."""
+
+    config: RunConfig
+    summary: dict
+    records: dict
+    approximator: object
+    env: object  # reset with the run's environment seed: the same image sets (digit floor) as in learning
+
+
+def load_run(directory):
+    """Read a run directory written by :func:`train` and rebuild its environment and learned model."""
+    from ferl.approximators.base import load_approximator
+
+    directory = Path(directory)
+    summary = results.read_run(directory)
+    config = RunConfig(**summary["config"])
+    records = results.read_episodes(directory / results.EPISODES_FILE)
+    approximator = load_approximator(directory / results.PARAMS_FILE)
+    env = make_env(config)
+    env_seed, _, _ = derive_seeds(config.seed)
+    env.reset(seed=env_seed)
+    return StoredRun(config, summary, records, approximator, env)
