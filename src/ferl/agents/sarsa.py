@@ -207,6 +207,16 @@ class SarsaLambda:
         a = self.approximator
         return (a.kind, *kernel_params(a), a.scale, self.traces)
 
+    def _sparse(self, env, obs):
+        """The nonzero entries of an observation. Environments that offer ``sparse_observation()`` (the
+        robot task) are read through it: it is cheaper and keeps the float64 proximity values that the
+        float32 ``Box`` observation rounds, so this loop and the compiled engine see the same numbers."""
+        sparse = getattr(env.unwrapped, "sparse_observation", None)
+        if sparse is not None:
+            idx, val = sparse()
+            return np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(val, dtype=np.float64)
+        return as_sparse(obs, self.approximator.n_inputs)
+
     def act(self, state, tau=None):
         """A softmax action for ``state`` at temperature ``tau`` (default: the current schedule value)."""
         idx, val = as_sparse(state, self.approximator.n_inputs)
@@ -222,8 +232,8 @@ class SarsaLambda:
         tau = self.temperature(episode)
         n_actions = self.approximator.n_actions
         obs, _ = env.reset(seed=seed)
-        idx, val = as_sparse(obs, self.approximator.n_inputs)
-        action = self.act(obs, tau)
+        idx, val = self._sparse(env, obs)
+        action = int(select_action(*self._args(), idx, val, idx.size, tau, self.rng, self._work, self._q))
         if action < 0:
             raise DivergedError(episode)
         total, steps = 0.0, 0
@@ -233,7 +243,7 @@ class SarsaLambda:
                 obs, reward, terminated, truncated, _ = env.step(action)
                 steps += 1
                 total += float(reward)
-                nidx, nval = as_sparse(obs, self.approximator.n_inputs)
+                nidx, nval = self._sparse(env, obs)
                 next_action, delta = sarsa_step(
                     *args, idx, val, idx.size, action, float(reward), bool(terminated),
                     nidx, nval, nidx.size, self.gamma, self.lam, self.alpha, tau, self.rng,

@@ -6,7 +6,11 @@ import numpy as np
 
 from ferl.agents.sarsa import DivergedError, SarsaLambda, kernel_params
 from ferl.engine.digit_floor import run_digit_floor
+from ferl.engine.visual_navigation import run_visual_navigation
 from ferl.envs.digit_floor import DigitFloorEnv
+from ferl.envs.visual_navigation import VisualNavigationEnv
+
+RECORD_KEYS = ("episode", "reward", "steps", "tau")
 
 
 def _max_steps(env, default):
@@ -15,24 +19,62 @@ def _max_steps(env, default):
     return int(steps) if steps else default
 
 
-def _digit_floor_chunk(agent, env, first_episode, n, draw_first, max_steps):
-    base = env.unwrapped
+def _learner_args(agent):
     a = agent.approximator
-    out_reward = np.zeros(n)
-    out_steps = np.zeros(n, dtype=np.int64)
-    out_tau = np.zeros(n)
+    return (a.kind, *kernel_params(a), a.scale, agent.traces)
+
+
+def _schedule_args(agent, first_episode, n, reset_first):
+    return (agent.gamma, agent.lam, agent.alpha, agent.tau0, agent.tauk, first_episode, n, reset_first,
+            agent.rng, agent._work, agent._q)  # fmt: skip
+
+
+def _digit_floor_chunk(agent, env, first_episode, n, reset_first, max_steps):
+    base = env.unwrapped
+    out = {"reward": np.zeros(n), "steps": np.zeros(n, dtype=np.int64), "tau": np.zeros(n)}
     done = run_digit_floor(
-        a.kind, *kernel_params(a), a.scale, agent.traces,
+        *_learner_args(agent),
         base.next_state, base.reward_table, base.terminal_table, base.active_idx, base.active_count,
         base.choice, base.np_random, max_steps,
-        agent.gamma, agent.lam, agent.alpha, agent.tau0, agent.tauk, first_episode, n, draw_first,
-        agent.rng, agent._work, agent._q, out_reward, out_steps, out_tau,
+        *_schedule_args(agent, first_episode, n, reset_first),
+        out["reward"], out["steps"], out["tau"],
     )  # fmt: skip
-    return done, out_reward[:done], out_steps[:done], out_tau[:done]
+    return done, out
+
+
+def _visual_navigation_chunk(agent, env, first_episode, n, reset_first, max_steps):
+    base = env.unwrapped
+    size = base.world.obs_size
+    buffers = (np.zeros(size, np.int64), np.zeros(size), np.zeros(size, np.int64), np.zeros(size))
+    out = {
+        "reward": np.zeros(n),
+        "steps": np.zeros(n, dtype=np.int64),
+        "tau": np.zeros(n),
+        "goal": np.zeros(n, dtype=np.int64),
+        "collisions": np.zeros(n, dtype=np.int64),
+    }
+    goal = np.array([base.goal], dtype=np.int64)
+    done = run_visual_navigation(
+        *_learner_args(agent), base.world, base.pose, goal, base.np_random, max_steps,
+        *_schedule_args(agent, first_episode, n, reset_first), *buffers,
+        out["reward"], out["steps"], out["tau"], out["goal"], out["collisions"],
+    )  # fmt: skip
+    base.goal = int(goal[0])
+    return done, out
+
+
+def _compiled_loop(env):
+    base = env.unwrapped
+    if isinstance(base, DigitFloorEnv):
+        return _digit_floor_chunk, 1000
+    if isinstance(base, VisualNavigationEnv):
+        return _visual_navigation_chunk, 2000
+    return None, None
 
 
 def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=None):
-    """Learn for ``n_episodes`` episodes; returns ``{"episode", "reward", "steps", "tau"}`` arrays.
+    """Learn for ``n_episodes`` episodes; returns per-episode arrays (``episode``, ``reward``, ``steps``,
+    ``tau``, and for the robot task ``goal`` and ``collisions``).
 
     ``seed`` seeds the environment's first reset (as ``SarsaLambda.learn`` does). ``on_chunk(records)`` is
     called after every ``chunk`` episodes with the arrays so far, for progress displays. Raises
@@ -40,29 +82,28 @@ def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=
     """
     if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 0:
         raise ValueError(f"n_episodes must be an integer >= 0, got {n_episodes!r}")
-    parts = {"episode": [], "reward": [], "steps": [], "tau": []}
+    run_chunk, default_steps = _compiled_loop(env)
+    if run_chunk is None:
+        out = agent.learn(env, n_episodes, seed=seed)
+        return {k: np.array([r[k] for r in out]) for k in RECORD_KEYS}
+
+    max_steps = _max_steps(env, default_steps)
+    parts: dict[str, list] = {}
 
     def records():
-        return {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}
+        return {k: np.concatenate(v) for k, v in parts.items()}
 
-    if not isinstance(env.unwrapped, DigitFloorEnv):
-        out = agent.learn(env, n_episodes, seed=seed)
-        return {k: np.array([r[k] for r in out]) for k in parts}
-
-    max_steps = _max_steps(env, 1000)
     done_total = 0
     while done_total < n_episodes:
         n = min(chunk, n_episodes - done_total)
-        draw_first = done_total > 0 or seed is None
+        reset_first = done_total > 0  # the first episode starts from this reset, as in SarsaLambda.learn
         if done_total == 0:
             env.reset(seed=seed)
-            draw_first = False
         first = agent.episodes_done
-        done, reward, steps, tau = _digit_floor_chunk(agent, env, first, n, draw_first, max_steps)
-        parts["episode"].append(np.arange(first, first + done))
-        parts["reward"].append(reward)
-        parts["steps"].append(steps)
-        parts["tau"].append(tau)
+        done, out = run_chunk(agent, env, first, n, reset_first, max_steps)
+        parts.setdefault("episode", []).append(np.arange(first, first + done))
+        for key, values in out.items():
+            parts.setdefault(key, []).append(values[:done])
         agent.episodes_done += done
         done_total += done
         if on_chunk is not None:

@@ -18,6 +18,7 @@ RUN_FILE = "run.json"
 EPISODES_FILE = "episodes.parquet"
 PARAMS_FILE = "params.npz"
 CURVE_FILE = "learning_curve.png"
+TRAJECTORIES_FILE = "trajectories.parquet"  # robot task: greedy evaluation paths (Figures 8, 9)
 
 
 def _tmp_path(path: Path) -> Path:

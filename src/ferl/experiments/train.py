@@ -14,6 +14,7 @@ import ferl
 from ferl.agents.sarsa import DivergedError, SarsaLambda
 from ferl.analysis.curves import plot_learning_curve
 from ferl.analysis.digit_floor import evaluate_greedy
+from ferl.analysis.robot_trajectories import greedy_success, trajectory_table
 from ferl.approximators.free_energy import FreeEnergyQ
 from ferl.approximators.neural_net import NeuralNetQ
 from ferl.engine import run as run_engine
@@ -118,15 +119,26 @@ def train(config: RunConfig, out_dir=None, *, on_progress=None, chunk=500):
     elif config.task == "gridworld":
         extra["success"] = False
         extra["greedy_optimal_fraction"] = 0.0
+    trajectories = None
+    if config.task == "robot" and diverged_at is None:
+        trajectories, reached = trajectory_table(agent.approximator, env)
+        extra["evaluation"] = reached
+        extra["greedy_success_fraction"] = greedy_success(agent.approximator, env)
+        extra["success"] = extra["greedy_success_fraction"] == 1.0
+    elif config.task == "robot":
+        extra["success"] = False
+        extra["greedy_success_fraction"] = 0.0
     summary = summarize(config, records, extra)
     if directory is not None:
-        save_run(directory, config, records, summary, agent.approximator)
+        save_run(directory, config, records, summary, agent.approximator, trajectories)
     return RunResult(records, summary, agent.approximator, env)
 
 
-def save_run(directory: Path, config, records, summary, approximator):
+def save_run(directory: Path, config, records, summary, approximator, trajectories=None):
     """Write the run's files, ``run.json`` last (its presence marks the run as complete)."""
     results.write_episodes(directory / results.EPISODES_FILE, records)
+    if trajectories is not None:
+        results.write_episodes(directory / results.TRAJECTORIES_FILE, trajectories)
     approximator.save(directory / results.PARAMS_FILE)
     if len(records["reward"]):
         tmp = directory / f".{results.CURVE_FILE}.tmp.png"

@@ -1,0 +1,113 @@
+"""Learned robot trajectories and the hidden activations along them (paper section 3.2, Figures 8 and 9).
+
+The paper shows, for the two-goal experiment, the path to the NE goal from the centre of the south
+starting area and the path to the SW goal from the centre of the north starting area, each starting
+facing the outer wall. :func:`evaluation_cases` gives those (and whichever of them the goal set allows),
+:func:`greedy_trajectory` drives the robot with the greedy policy argmax_a Q(s, a) and records the pose,
+the action and the hidden activations at every step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ferl.envs.robot_world import CORNERS, START_AREAS
+
+#: (start area, goal corner, heading facing the outer wall) of Figure 8.
+FIGURE8_CASES = (("S", "NE", -math.pi / 2), ("N", "SW", math.pi / 2))
+
+
+def start_area_centre(world, area):
+    """Centre (x, y) of a starting area ("S", "N", "E" or "W")."""
+    x0, x1, y0, y1 = world.start_areas[START_AREAS.index(area)]
+    return 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+
+
+def evaluation_cases(world):
+    """The Figure 8 cases whose goal is in this world's goal set, as (name, pose, goal corner name)."""
+    cases = []
+    goals = {CORNERS[g] for g in world.goal_set}
+    for area, goal, heading in FIGURE8_CASES:
+        if goal in goals:
+            x, y = start_area_centre(world, area)
+            cases.append((f"{area}->{goal}", (x, y, heading), goal))
+    return cases
+
+
+def greedy_trajectory(approximator, env, pose, goal, *, seed=None, max_steps=2000):
+    """Run the greedy policy from ``pose`` to ``goal``; returns per-step arrays.
+
+    Keys: ``x``, ``y``, ``heading`` (the pose before each step, then the final pose as the last row),
+    ``action`` (-1 on the final row), ``hidden`` (steps + 1, K), and ``reached`` (bool scalar).
+    """
+    base = env.unwrapped
+    obs, _ = base.reset(seed=seed, options={"pose": pose, "goal": goal})
+    xs, ys, hs, actions, hidden = [], [], [], [], []
+    reached = False
+    for _ in range(max_steps):
+        action = int(np.argmax(approximator.values(obs)))
+        xs.append(base.pose[0])
+        ys.append(base.pose[1])
+        hs.append(base.pose[2])
+        actions.append(action)
+        hidden.append(approximator.hidden(obs, action))
+        obs, reward, terminated, truncated, _ = base.step(action)
+        if terminated:
+            reached = reward > 0
+            break
+    xs.append(base.pose[0])
+    ys.append(base.pose[1])
+    hs.append(base.pose[2])
+    actions.append(-1)
+    hidden.append(approximator.hidden(obs, 0))
+    return {
+        "x": np.array(xs),
+        "y": np.array(ys),
+        "heading": np.array(hs),
+        "action": np.array(actions),
+        "hidden": np.array(hidden),
+        "reached": reached,
+    }
+
+
+#: Heading that faces the outer wall from each starting area.
+FACING_WALL = {"S": -math.pi / 2, "N": math.pi / 2, "E": 0.0, "W": -math.pi}
+
+
+def greedy_success(approximator, env, *, seed=0, max_steps=2000):
+    """Share of (starting area, goal) pairs that the greedy policy solves from the area's centre, facing
+    the outer wall, within ``max_steps``: the paper counts a run as failed when the robot cannot reach the
+    goal "for at least one starting area and one goal area" (section 3.2)."""
+    world = env.unwrapped.world
+    solved = []
+    for area in START_AREAS:
+        x, y = start_area_centre(world, area)
+        for goal in world.goal_set:
+            traj = greedy_trajectory(
+                approximator, env, (x, y, FACING_WALL[area]), CORNERS[goal], seed=seed, max_steps=max_steps
+            )
+            solved.append(traj["reached"])
+    return float(np.mean(solved))
+
+
+def trajectory_table(approximator, env, *, seed=0, max_steps=2000):
+    """All evaluation cases of :func:`evaluation_cases` as one flat table (dict of equal-length arrays)."""
+    columns: dict[str, list] = {"case": [], "step": [], "x": [], "y": [], "heading": [], "action": []}
+    hidden_cols: list[list] = [[] for _ in range(approximator.n_hidden)]
+    reached = {}
+    for name, pose, goal in evaluation_cases(env.unwrapped.world):
+        traj = greedy_trajectory(approximator, env, pose, goal, seed=seed, max_steps=max_steps)
+        n = traj["x"].size
+        columns["case"].extend([name] * n)
+        columns["step"].extend(range(n))
+        for key in ("x", "y", "heading", "action"):
+            columns[key].extend(traj[key].tolist())
+        for k in range(approximator.n_hidden):
+            hidden_cols[k].extend(traj["hidden"][:, k].tolist())
+        reached[name] = {"reached": bool(traj["reached"]), "steps": n - 1}
+    table = {key: np.array(values) for key, values in columns.items()}
+    for k, values in enumerate(hidden_cols):
+        table[f"h{k}"] = np.array(values)
+    return table, reached
