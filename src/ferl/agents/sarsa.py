@@ -41,11 +41,11 @@ def softmax_sample(q, tau, rng):
     """
     n = q.shape[0]
     m = q[0]
-    for a in range(1, n):
+    for a in range(n):
+        if not math.isfinite(q[a]):
+            return -1
         if q[a] > m:
             m = q[a]
-    if not math.isfinite(m):
-        return -1
     total = 0.0
     for a in range(n):
         total += math.exp((q[a] - m) / tau)
@@ -88,8 +88,9 @@ def sarsa_step(
     """Learn from one transition (s_t, a_t, r_t, s_{t+1}) and return ``(a_{t+1}, delta_t)``.
 
     ``work`` is (3, K) float64 scratch and ``q`` (N_a,) scratch. When ``terminal`` the next state is not
-    read and a_{t+1} = -1. A non-finite delta (or non-finite Q) returns before any parameter changes, with
-    a_{t+1} = -1, so the caller can stop a diverged run with its last finite parameters.
+    read and a_{t+1} = -1. A non-finite delta (or non-finite Q) returns at once with a_{t+1} = -1 and no
+    update, so the caller stops a diverged run at the first step whose TD error is not finite (the update
+    before it may already have overflowed some parameters).
     """
     x = work[0]
     h = work[1]
@@ -119,7 +120,10 @@ def sarsa_step(
     if not math.isfinite(delta):
         return -1, delta
     # e_t = gamma*lambda*e_{t-1} + grad Q_t(s_t, a_t)  (eq. 3 / 9).
-    tr_.decay(tr, gamma * lam)
+    if gamma * lam == 0.0:  # Sarsa(0): the old trace vanishes; fold it away instead of letting c reach 0
+        tr_.fold(W, b_state, tr, True)
+    else:
+        tr_.decay(tr, gamma * lam)
     if kind == FREE_ENERGY:
         tr_.add_input_gradient(W, b_state, tr, idx, val, nnz, row_grad, 1.0 / scale)
         for k in range(h.shape[0]):
@@ -226,7 +230,7 @@ class SarsaLambda:
     def run_episode(self, env, seed=None):
         """Run and learn from one episode; returns ``{"episode", "reward", "steps", "tau"}``.
 
-        Raises :class:`DivergedError` (with the parameters of the last finite step) if Q becomes NaN/inf.
+        Raises :class:`DivergedError` at the first step whose TD error or action values are NaN/inf.
         """
         episode = self.episodes_done
         tau = self.temperature(episode)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -109,7 +110,7 @@ def load_approximator(path):
             arrays = {k: data[k] for k in data.files if k != "__meta__"}
     except FileNotFoundError:
         raise ValueError(f"{path}: no such parameter file") from None
-    except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
+    except (OSError, EOFError, ValueError, KeyError, json.JSONDecodeError, zipfile.BadZipFile) as exc:
         raise ValueError(f"{path}: not a ferl parameter file ({exc})") from None
     cls = classes.get(meta.get("class"))
     if cls is None:

@@ -88,7 +88,7 @@ def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=
         return {k: np.array([r[k] for r in out]) for k in RECORD_KEYS}
 
     max_steps = _max_steps(env, default_steps)
-    parts: dict[str, list] = {}
+    parts: dict[str, list] = {key: [np.zeros(0)] for key in RECORD_KEYS}
 
     def records():
         return {k: np.concatenate(v) for k, v in parts.items()}

@@ -1,0 +1,174 @@
+"""NeuralNetQ, the NNRL baseline (paper section 3, eq. 15): Q(s, a) = sum_k V_ka sigma(sum_i W_ik s_i).
+
+Checked here: values and hidden activations by hand; both gradients against eq. 15 and against central
+finite differences entry by entry; initialisation variances; argument validation; save/load.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ferl.approximators.base import load_approximator
+from ferl.approximators.neural_net import NeuralNetQ
+
+N, A, K = 12, 3, 4
+
+
+def sigmoid(z):
+    return 1.0 / (1.0 + np.exp(-z))
+
+
+def states(n=N, seed=0):
+    rng = np.random.default_rng(seed)
+    binary = (rng.random(n) < 0.5).astype(np.float64)
+    real = rng.uniform(0.0, 1.0, n)
+    real[rng.random(n) < 0.3] = 0.0
+    return [binary, real, np.zeros(n), np.ones(n)]
+
+
+STATE_IDS = ["binary", "real", "zeros", "ones"]
+
+
+def model(seed=1):
+    m = NeuralNetQ(N, A, n_hidden=K, seed=seed)
+    m.params["W"] *= 30.0  # away from the near-linear regime of the N(0, 0.001) initialisation
+    return m
+
+
+@pytest.mark.parametrize("s", states(), ids=STATE_IDS)
+def test_values_by_hand(s):
+    m = model()
+    W, V = m.params["W"], m.params["V"]
+    q = m.values(s)
+    assert q.shape == (A,)
+    for a in range(A):
+        expected = 0.0
+        for k in range(K):
+            expected += V[k, a] * (1.0 / (1.0 + math.exp(-sum(W[i, k] * s[i] for i in range(N)))))
+        assert q[a] == pytest.approx(expected, rel=1e-13, abs=1e-15)
+
+
+def test_zero_state_gives_half_sum_of_output_weights():
+    m = model()
+    np.testing.assert_allclose(m.values(np.zeros(N)), 0.5 * m.params["V"].sum(axis=0), rtol=1e-14)
+
+
+@pytest.mark.parametrize("s", states(), ids=STATE_IDS)
+def test_hidden_by_hand_and_action_independent(s):
+    m = model()
+    h = m.hidden(s)
+    np.testing.assert_allclose(h, sigmoid(s @ m.params["W"]), rtol=1e-13)
+    for a in range(A):
+        np.testing.assert_array_equal(m.hidden(s, a), h)
+
+
+def finite_difference(m, s, a, name, eps=1e-6):
+    p = m.params[name]
+    g = np.zeros_like(p)
+    for ix in np.ndindex(p.shape):
+        old = p[ix]
+        p[ix] = old + eps
+        up = m.values(s)[a]
+        p[ix] = old - eps
+        down = m.values(s)[a]
+        p[ix] = old
+        g[ix] = (up - down) / (2 * eps)
+    return g
+
+
+@pytest.mark.parametrize("s", states()[:2] + states()[3:], ids=["binary", "real", "ones"])
+def test_gradient_against_finite_differences(s):
+    m = model()
+    for a in range(A):
+        grad = m.gradient(s, a)
+        assert set(grad) == {"W", "V"}
+        for name in ("W", "V"):
+            assert grad[name].shape == m.params[name].shape
+            fd = finite_difference(m, s, a, name)
+            np.testing.assert_allclose(grad[name], fd, rtol=1e-6, atol=1e-8, err_msg=f"{name}, a={a}")
+
+
+def test_gradient_eq15():
+    """dQ/dw_ik = d_k (1 - d_k) w_ka s_i and dQ/dw_ka = d_k (zero for the other outputs)."""
+    m = model()
+    W, V = m.params["W"], m.params["V"]
+    s = states()[1]
+    d = sigmoid(s @ W)
+    for a in range(A):
+        g = m.gradient(s, a)
+        np.testing.assert_allclose(g["W"], np.outer(s, d * (1 - d) * V[:, a]), rtol=1e-13, atol=1e-16)
+        expected_v = np.zeros((K, A))
+        expected_v[:, a] = d
+        np.testing.assert_allclose(g["V"], expected_v, rtol=1e-13)
+
+
+def test_initialisation_variances():
+    """Section 3: input weights N(0, 0.001), output weights N(0, 1) (variances)."""
+    m = NeuralNetQ(784, 500, n_hidden=20, seed=0)
+    W, V = m.params["W"], m.params["V"]
+    assert W.shape == (784, 20) and V.shape == (20, 500)
+    assert W.var() == pytest.approx(0.001, rel=0.06)
+    assert V.var() == pytest.approx(1.0, rel=0.07)
+    assert abs(W.mean()) < 5 * math.sqrt(0.001 / W.size)
+    assert abs(V.mean()) < 5 * math.sqrt(1.0 / V.size)
+    assert set(m.params) == {"W", "V"}
+    assert m.scale == 1.0
+
+
+def test_same_seed_same_params():
+    a, b, c = NeuralNetQ(N, A, K, seed=3), NeuralNetQ(N, A, K, seed=3), NeuralNetQ(N, A, K, seed=4)
+    for name in ("W", "V"):
+        np.testing.assert_array_equal(a.params[name], b.params[name])
+        assert not np.array_equal(a.params[name], c.params[name])
+
+
+@pytest.mark.parametrize("bad_state", [np.zeros(N - 1), np.zeros(N + 1), np.zeros((N, 2))])
+def test_wrong_state_shape(bad_state):
+    m = model()
+    for call in (m.values, m.hidden, lambda s: m.gradient(s, 0)):
+        with pytest.raises(ValueError, match="state"):
+            call(bad_state)
+
+
+def test_nan_state():
+    m = model()
+    s = np.zeros(N)
+    s[0] = np.nan
+    for call in (m.values, m.hidden, lambda s: m.gradient(s, 0)):
+        with pytest.raises(ValueError, match="state"):
+            call(s)
+
+
+@pytest.mark.parametrize("action", [-1, A, 0.0, False, "1"])
+def test_bad_action(action):
+    m = model()
+    with pytest.raises(ValueError, match="action"):
+        m.gradient(states()[0], action)
+    with pytest.raises(ValueError, match="action"):
+        m.hidden(states()[0], action)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [({"n_hidden": 0}, "n_hidden"), ({"n_inputs": -1}, "n_inputs"), ({"n_actions": 1.5}, "n_actions")],
+)
+def test_bad_constructor_arguments(kwargs, name):
+    args = {"n_inputs": N, "n_actions": A, "n_hidden": K, "seed": 0, **kwargs}
+    with pytest.raises(ValueError, match=name):
+        NeuralNetQ(**args)
+
+
+def test_save_load_round_trip(tmp_path):
+    m = model()
+    path = tmp_path / "nn.npz"
+    m.save(path)
+    back = load_approximator(path)
+    assert type(back) is NeuralNetQ
+    assert (back.n_inputs, back.n_actions, back.n_hidden) == (N, A, K)
+    for name in ("W", "V"):
+        np.testing.assert_array_equal(back.params[name], m.params[name])
+    for s in states():
+        np.testing.assert_array_equal(back.values(s), m.values(s))
