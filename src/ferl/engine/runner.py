@@ -52,12 +52,13 @@ def _visual_navigation_chunk(agent, env, first_episode, n, reset_first, max_step
         "tau": np.zeros(n),
         "goal": np.zeros(n, dtype=np.int64),
         "collisions": np.zeros(n, dtype=np.int64),
+        "start_area": np.zeros(n, dtype=np.int64),
     }
     goal = np.array([base.goal], dtype=np.int64)
     done = run_visual_navigation(
         *_learner_args(agent), base.world, base.pose, goal, base.np_random, max_steps,
         *_schedule_args(agent, first_episode, n, reset_first), *buffers,
-        out["reward"], out["steps"], out["tau"], out["goal"], out["collisions"],
+        out["reward"], out["steps"], out["tau"], out["goal"], out["collisions"], out["start_area"],
     )  # fmt: skip
     base.goal = int(goal[0])
     return done, out
@@ -74,7 +75,7 @@ def _compiled_loop(env):
 
 def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=None):
     """Learn for ``n_episodes`` episodes; returns per-episode arrays (``episode``, ``reward``, ``steps``,
-    ``tau``, and for the robot task ``goal`` and ``collisions``).
+    ``tau``, and for the robot task ``goal``, ``start_area`` and ``collisions``).
 
     ``seed`` seeds the environment's first reset (as ``SarsaLambda.learn`` does). ``on_chunk(records)`` is
     called after every ``chunk`` episodes with the arrays so far, for progress displays. Raises

@@ -14,7 +14,7 @@ from numba import njit
 
 from ferl.agents import traces as tr_
 from ferl.agents.sarsa import sarsa_step, select_action
-from ferl.envs.robot_world import robot_observe, robot_reset, robot_step
+from ferl.envs.robot_world import robot_observe, robot_reset, robot_step, start_area_of
 
 
 @njit(cache=True)
@@ -22,7 +22,7 @@ def run_visual_navigation(
     kind, W, head, b_state, b_action, b_hidden, scale, tr,
     world, pose, goal, env_rng, max_steps,
     gamma, lam, alpha, tau0, tauk, first_episode, n_episodes, reset_first, agent_rng, work, q,
-    idx_a, val_a, idx_b, val_b, out_reward, out_steps, out_tau, out_goal, out_collisions,
+    idx_a, val_a, idx_b, val_b, out_reward, out_steps, out_tau, out_goal, out_collisions, out_start,
 ):  # fmt: skip
     """Run ``n_episodes`` episodes; returns how many finished (fewer when learning diverged).
 
@@ -35,6 +35,7 @@ def run_visual_navigation(
         tau = tau0 / (1.0 + tauk * episode)  # eq. 14
         if e > 0 or reset_first:
             goal[0] = robot_reset(world, env_rng, pose)
+        start = start_area_of(world, pose[0], pose[1])
         nnz = robot_observe(world, pose, goal[0], idx_a, val_a)
         action = select_action(
             kind, W, head, b_state, b_action, b_hidden, scale, tr, idx_a, val_a, nnz, tau, agent_rng, work, q
@@ -69,4 +70,5 @@ def run_visual_navigation(
         out_tau[e] = tau
         out_goal[e] = goal[0]
         out_collisions[e] = collisions
+        out_start[e] = start
     return n_episodes

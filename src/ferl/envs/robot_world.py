@@ -21,7 +21,8 @@ which Numba shares with the Python object, so the stream is numpy's):
 - ``robot_camera(world, pose, goal, labels)``
 - ``robot_proximity(world, pose, out)``
 - ``robot_observe(world, pose, goal, obs_idx, obs_val) -> nnz``
-- ``robot_goal_reached(world, pose, goal) -> bool`` and ``robot_overlaps(world, x, y) -> bool``
+- ``robot_goal_reached(world, pose, goal) -> bool``, ``robot_overlaps(world, x, y) -> bool`` and
+  ``start_area_of(world, x, y) -> int``
 """
 
 from __future__ import annotations
@@ -453,6 +454,16 @@ def robot_reset(world, rng, pose):
     pose[1] = a[2] + (a[3] - a[2]) * rng.random()
     pose[2] = -np.pi + 2.0 * np.pi * rng.random()
     return world.goal_set[rng.integers(0, world.n_goals)]
+
+
+@njit(cache=True)
+def start_area_of(world, x, y):
+    """Index (in :data:`START_AREAS` order) of the starting area containing (x, y), or -1."""
+    for k in range(world.start_areas.shape[0]):
+        a = world.start_areas[k]
+        if a[0] <= x <= a[1] and a[2] <= y <= a[3]:
+            return k
+    return -1
 
 
 @njit(cache=True)

@@ -14,6 +14,7 @@ import ferl
 from ferl.agents.sarsa import DivergedError, SarsaLambda
 from ferl.analysis.curves import plot_learning_curve
 from ferl.analysis.digit_floor import evaluate_greedy
+from ferl.analysis.robot_outcome import failed_pairs
 from ferl.analysis.robot_trajectories import greedy_success, trajectory_table
 from ferl.approximators.free_energy import FreeEnergyQ
 from ferl.approximators.neural_net import NeuralNetQ
@@ -120,13 +121,14 @@ def train(config: RunConfig, out_dir=None, *, on_progress=None, chunk=500):
         extra["success"] = False
         extra["greedy_optimal_fraction"] = 0.0
     trajectories = None
+    if config.task == "robot":
+        extra["failed_pairs"] = failed_pairs(records) if diverged_at is None else ["diverged"]
+        extra["success"] = not extra["failed_pairs"]
     if config.task == "robot" and diverged_at is None:
         trajectories, reached = trajectory_table(agent.approximator, env)
         extra["evaluation"] = reached
         extra["greedy_success_fraction"] = greedy_success(agent.approximator, env)
-        extra["success"] = extra["greedy_success_fraction"] == 1.0
     elif config.task == "robot":
-        extra["success"] = False
         extra["greedy_success_fraction"] = 0.0
     summary = summarize(config, records, extra)
     if directory is not None:
