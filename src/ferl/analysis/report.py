@@ -1,0 +1,311 @@
+"""The reproduction report: the finished runs of a sweep against the paper's Figures 4-7 and numbers.
+
+``write_report(OUT)`` reads every finished run ``OUT/runs/<name>/`` (those with ``run.json``; dot-directories
+and unfinished runs are ignored) and writes ``OUT/report/``: ``figure4.png`` .. ``figure7.png``, and
+``report.md`` and ``report.html`` with the same sections. It works on any subset of methods, schedules and
+runs; a figure whose inputs are absent is replaced by a line saying why. Every comparison with the paper
+(:mod:`ferl.analysis.paper_values`) carries a verdict computed from the numbers.
+
+Command line: ``python -m ferl.analysis.report OUT``.
+"""
+
+from __future__ import annotations
+
+import html
+import sys
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyarrow.parquet as pq
+
+from ferl.analysis import gridworld_figures as grid
+from ferl.analysis import paper_values as pv
+from ferl.analysis import robot_figures as robot
+from ferl.experiments import results
+
+REPORT_DIR = "report"
+TITLE = "ferl reproduction report: Elfwing, Uchibe & Doya (2013), scaled FERL"
+
+
+@dataclass
+class Run:
+    """A finished run directory: its ``run.json`` summary; per-episode records read when asked for."""
+
+    path: Path
+    summary: dict
+
+    @property
+    def name(self):
+        return self.path.name
+
+    @property
+    def config(self):
+        return self.summary["config"]
+
+    @property
+    def task(self):
+        return self.config["task"]
+
+    @property
+    def method(self):
+        return self.config["method"]
+
+    @property
+    def seed(self):
+        return int(self.config["seed"])
+
+    @property
+    def schedule(self):
+        return (float(self.config["tau0"]), float(self.config["tauk"]))
+
+    @property
+    def episodes(self):
+        """All per-episode columns (read on each access: a full sweep's episodes do not fit in memory)."""
+        return results.read_episodes(self.path / results.EPISODES_FILE)
+
+    def column(self, name):
+        """One per-episode column (``reward``, ``steps``, ...) as a NumPy array."""
+        table = pq.read_table(self.path / results.EPISODES_FILE, columns=[name])
+        return table.column(name).to_numpy()
+
+    @property
+    def n_episodes(self):
+        done = self.summary.get("episodes_done")
+        return int(done) if done is not None else int(self.column("reward").size)
+
+    def load(self):
+        """The run with its environment and learned model rebuilt (``ferl.experiments.train.load_run``)."""
+        from ferl.experiments.train import load_run
+
+        return load_run(self.path)
+
+
+def load_runs(out_dir):
+    """``(runs, problems)``: the finished runs under ``OUT/runs`` and a line per directory left out."""
+    root = Path(out_dir) / "runs"
+    runs, problems = [], []
+    if not root.is_dir():
+        return runs, problems
+    for path in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
+        if not (path / results.RUN_FILE).is_file():
+            continue
+        try:
+            runs.append(Run(path, results.read_run(path)))
+        except ValueError as exc:
+            problems.append(str(exc))
+    return runs, problems
+
+
+def overview_section(runs, problems):
+    counts = Counter((r.task, r.method) for r in runs)
+    rows = []
+    for (task, method), n in sorted(counts.items()):
+        members = [r for r in runs if (r.task, r.method) == (task, method)]
+        settings = (
+            {r.schedule for r in members} if task == "gridworld" else {robot.n_goals(r) for r in members}
+        )
+        eps = sorted({r.n_episodes for r in members})
+        rows.append(
+            [
+                task,
+                pv.METHOD_LABELS.get(method, method),
+                str(n),
+                str(len(settings)),
+                ", ".join(f"{e:,}" for e in eps),
+                str(sum(bool(r.summary.get("diverged")) for r in members)),
+            ]
+        )
+    table = {
+        "caption": "Finished runs",
+        "headers": ["task", "method", "runs", "schedules / goal settings", "episodes per run", "diverged"],
+        "rows": rows,
+    }
+    sources = sorted({str(r.summary.get("data_source", "?")) for r in runs if r.task == "gridworld"})
+    versions = sorted({str(r.summary.get("ferl_version", "?")) for r in runs})
+    text = [f"{len(runs)} finished runs; ferl version(s): {', '.join(versions)}."]
+    if sources:
+        text.append("Digit images from: " + "; ".join(sources) + ".")
+    text += [f"Left out: {p}" for p in problems]
+    text.append(
+        f"The paper has {pv.GRID_RUNS.value} gridworld runs per method and schedule (3 x 9 schedules) "
+        f"and {pv.ROBOT_RUNS.value} robot runs per method and goal setting."
+    )
+    return grid.section("Runs in this report", text, tables=[table])
+
+
+def build_sections(runs, figure_dir=None):
+    """The report's sections; PNGs go into ``figure_dir`` (``None``: numbers only, no figures)."""
+    return [
+        grid.figure4_section(runs, figure_dir),
+        grid.success_section(runs),
+        grid.figure5_section(runs, figure_dir),
+        grid.figure6_section(runs, figure_dir),
+        robot.figure7_section(runs, figure_dir),
+    ]
+
+
+def differences_section(runs, sections=None):
+    """Every comparison whose ferl value is not where the paper's is (the sensitivity hook).
+
+    ``sections`` are the report's sections when already built; otherwise they are computed from ``runs``
+    without drawing figures. Nothing is tuned here: this only lists the gaps.
+    """
+    sections = build_sections(runs) if sections is None else sections
+    rows = []
+    for sec in sections:
+        for table in sec["tables"]:
+            if not table.get("comparison"):
+                continue
+            for quantity, paper, ours, verdict, where in table["rows"]:
+                if not verdict.startswith(pv.MATCHES) and verdict != "no ferl data":
+                    rows.append(
+                        [sec["title"].split(":")[0], quantity.strip(" …"), paper, ours, verdict, where]
+                    )
+    text = ["Every comparison above whose verdict is not 'matches'."]
+    if not rows:
+        text.append("None: every compared value matches the paper.")
+    table = {
+        "caption": "Differences",
+        "headers": ["figure", "quantity", "paper", "ferl", "verdict", "§"],
+        "rows": rows,
+    }
+    return grid.section("Where ferl differs from the paper", text, tables=[table] if rows else [])
+
+
+def paper_values_section():
+    rows = []
+    named = []
+    for name, value in vars(pv).items():
+        if isinstance(value, pv.PaperValue):
+            named.append((name, value))
+        elif isinstance(value, dict) and value and all(isinstance(v, pv.PaperValue) for v in value.values()):
+            named.extend((f"{name}[{key!r}]", v) for key, v in value.items())
+    seen = set()
+    for name, value in named:
+        if id(value) in seen:
+            continue
+        seen.add(id(value))
+        shown = str(value.value)
+        rows.append([name, shown if len(shown) <= 90 else shown[:87] + "...", value.section, value.quote])
+    table = {
+        "caption": "Constants of ferl.analysis.paper_values",
+        "headers": ["name", "value", "§", "sentence"],
+        "rows": rows,
+    }
+    return grid.section("The paper's numbers used here", tables=[table])
+
+
+# --- rendering ---------------------------------------------------------------------------------------------
+def _md_cell(text):
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def to_markdown(sections, title=TITLE):
+    out = [f"# {title}", ""]
+    for sec in sections:
+        out += [f"## {sec['title']}", ""]
+        if sec["skipped"]:
+            out += [f"*Skipped: {sec['skipped']}.*", ""]
+            continue
+        if sec["figure"]:
+            out += [f"![{sec['title']}]({Path(sec['figure']).name})", ""]
+        for paragraph in sec["text"]:
+            out += [paragraph, ""]
+        for table in sec["tables"]:
+            out += [f"**{table['caption']}**", ""]
+            out.append("| " + " | ".join(_md_cell(h) for h in table["headers"]) + " |")
+            out.append("|" + "---|" * len(table["headers"]))
+            out += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in table["rows"]]
+            out.append("")
+    return "\n".join(out)
+
+
+_CSS = """body{font-family:sans-serif;max-width:1400px;margin:2em auto;padding:0 1em;line-height:1.4}
+table{border-collapse:collapse;margin:.5em 0 1.5em;font-size:.9em}th,td{border:1px solid #bbb;padding:3px 7px;
+text-align:left;vertical-align:top}th{background:#eee}td.ok{background:#e3f6e3}td.off{background:#fbe9d9}
+img{max-width:100%;border:1px solid #ddd}.row{display:flex;flex-wrap:wrap;gap:1.5em;align-items:flex-start}
+.skip{color:#a33;font-style:italic}"""
+
+
+def _html_table(table):
+    e = html.escape
+    head = "".join(f"<th>{e(str(h))}</th>" for h in table["headers"])
+    verdict_col = table["headers"].index("verdict") if "verdict" in table["headers"] else None
+    body = []
+    for row in table["rows"]:
+        cells = []
+        for i, c in enumerate(row):
+            cls = ""
+            if i == verdict_col:
+                cls = ' class="ok"' if str(c).startswith(pv.MATCHES) else ' class="off"'
+            cells.append(f"<td{cls}>{e(str(c))}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return f"<table><caption><b>{e(table['caption'])}</b></caption><tr>{head}</tr>{''.join(body)}</table>"
+
+
+def to_html(sections, title=TITLE):
+    e = html.escape
+    out = [
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{e(title)}</title>",
+        f"<style>{_CSS}</style></head><body><h1>{e(title)}</h1>",
+    ]
+    for sec in sections:
+        out.append(f"<h2>{e(sec['title'])}</h2>")
+        if sec["skipped"]:
+            out.append(f"<p class='skip'>Skipped: {e(sec['skipped'])}.</p>")
+            continue
+        out += [f"<p>{e(p)}</p>" for p in sec["text"]]
+        out.append("<div class='row'>")
+        if sec["figure"]:
+            name = Path(sec["figure"]).name
+            out.append(f"<figure><img src='{e(name)}' alt='{e(sec['title'])}'></figure>")
+        out.append("<div>" + "".join(_html_table(t) for t in sec["tables"]) + "</div></div>")
+    out.append("</body></html>")
+    return "\n".join(out)
+
+
+def write_report(out_dir) -> dict[str, Path]:
+    """Write ``OUT/report/`` from the finished runs of ``out_dir``; return the files written by name.
+
+    Names: ``markdown``, ``html`` and ``figure4`` .. ``figure7`` for the figures that could be drawn.
+    Raises ``ValueError`` when ``out_dir`` holds no finished run.
+    """
+    out_dir = Path(out_dir)
+    runs, problems = load_runs(out_dir)
+    if not runs:
+        raise ValueError(f"{out_dir}: no finished runs (no {out_dir / 'runs'}/<name>/{results.RUN_FILE})")
+    report_dir = out_dir / REPORT_DIR
+    report_dir.mkdir(parents=True, exist_ok=True)
+    body = build_sections(runs, report_dir)
+    sections = [
+        overview_section(runs, problems),
+        *body,
+        differences_section(runs, body),
+        paper_values_section(),
+    ]
+    files = {Path(s["figure"]).stem: Path(s["figure"]) for s in body if s["figure"]}
+    files["markdown"] = report_dir / "report.md"
+    files["html"] = report_dir / "report.html"
+    results.atomic_write_bytes(files["markdown"], to_markdown(sections).encode())
+    results.atomic_write_bytes(files["html"], to_html(sections).encode())
+    return files
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 1:
+        print("usage: python -m ferl.analysis.report OUT", file=sys.stderr)
+        return 2
+    try:
+        files = write_report(argv[0])
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for name, path in files.items():
+        print(f"{name}: {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
