@@ -119,9 +119,14 @@ def _print_summary(summary, out):
         ("mean reward (last 100 episodes)", f"{summary['final_mean_reward']:.4f}"),
         ("mean steps (last 100 episodes)", f"{summary['final_mean_steps']:.2f}"),
     ]
-    if "success" in summary:
+    if "greedy_optimal_fraction" in summary:
         rows.append(("success (greedy optimal for all 160 images)", str(summary["success"])))
         rows.append(("greedy optimal fraction", f"{summary['greedy_optimal_fraction']:.3f}"))
+    if "failed_pairs" in summary:
+        failed = ", ".join(summary["failed_pairs"]) or "none"
+        rows.append(("success (every start area and goal learned)", str(summary["success"])))
+        rows.append(("unlearned start->goal pairs", failed))
+        rows.append(("greedy success from area centres", f"{summary['greedy_success_fraction']:.2f}"))
     if summary["diverged"]:
         rows.append(("DIVERGED in episode", str(summary["diverged_episode"])))
     wall = summary["wall_seconds"]
@@ -156,31 +161,58 @@ def train_gridworld(
     progress: ProgressOpt = True,
 ):
     """The digit floor gridworld (section 2.4) with the Table 1 settings of METHOD."""
-    from ferl.experiments.config import resolve_config
-
     env_kwargs = {"images_per_state": images_per_state}
     if mnist is not None:
         env_kwargs["mnist_path"] = str(mnist)
+    settings = dict(episodes=episodes, seed=seed, tau0=tau0, tauk=tauk, alpha=alpha, gamma=gamma, lam=lam)
+    settings.update(hidden=hidden, scale=scale, dtype=dtype, bias_init_std=bias_init_std)
+    _resolve_and_train("gridworld", method, settings, env_kwargs, out, progress)
+
+
+def _resolve_and_train(task, method, settings, env_kwargs, out, progress):
+    from ferl.experiments.config import resolve_config
+
+    settings = dict(settings, scale=_scale_value(settings["scale"]), dtype=settings["dtype"].value)
     try:
-        config = resolve_config(
-            "gridworld",
-            method.value,
-            episodes=episodes,
-            seed=seed,
-            tau0=tau0,
-            tauk=tauk,
-            alpha=alpha,
-            gamma=gamma,
-            lam=lam,
-            hidden=hidden,
-            scale=_scale_value(scale),
-            dtype=dtype.value,
-            bias_init_std=bias_init_std,
-            env_kwargs=env_kwargs,
-        )
+        config = resolve_config(task, method.value, env_kwargs=env_kwargs, **settings)
     except ValueError as exc:
         fail(str(exc))
     _run_and_report(config, out, progress)
+
+
+class CollisionRule(enum.StrEnum):
+    slide = "slide"
+    stay = "stay"
+
+
+@train_app.command("robot")
+def train_robot(
+    goals: Annotated[int, typer.Option("--goals", "-g", help="Number of goal corners G (1-4).")] = 1,
+    method: MethodOpt = Method.scaled_ferl,
+    tau0: Tau0Opt = None,
+    tauk: TaukOpt = None,
+    episodes: Annotated[int, typer.Option(help="Learning episodes.")] = 2_000,
+    seed: SeedOpt = 0,
+    out: OutOpt = None,
+    alpha: AlphaOpt = None,
+    gamma: GammaOpt = None,
+    lam: LamOpt = None,
+    hidden: HiddenOpt = None,
+    scale: ScaleOpt = None,
+    dtype: DtypeOpt = Dtype.float64,
+    bias_init_std: BiasOpt = 0.0,
+    collision_rule: Annotated[
+        CollisionRule, typer.Option(help="Slide along walls and blocks, or stay in place.")
+    ] = CollisionRule.slide,
+    progress: ProgressOpt = True,
+):
+    """The robot visual navigation task (section 2.5) with G goals and the paper's settings of METHOD."""
+    if isinstance(goals, bool) or goals not in (1, 2, 3, 4):
+        fail(f"--goals must be 1, 2, 3 or 4, got {goals}")
+    settings = dict(episodes=episodes, seed=seed, tau0=tau0, tauk=tauk, alpha=alpha, gamma=gamma, lam=lam)
+    settings.update(hidden=hidden, scale=scale, dtype=dtype, bias_init_std=bias_init_std)
+    env_kwargs = {"n_goals": goals, "collision_rule": collision_rule.value}
+    _resolve_and_train("robot", method, settings, env_kwargs, out, progress)
 
 
 @app.command()
@@ -207,6 +239,269 @@ def bench(
             f"{r['us_per_step']:.2f}",
         )
     console.print(table)
+
+
+# --- sweeps: ferl sweep, ferl reproduce, ferl report ------------------------------------------------
+
+reproduce_app = typer.Typer(
+    help="Reproduce a study of the paper (a shipped sweep preset), then write its report.",
+    no_args_is_help=True,
+)
+app.add_typer(reproduce_app, name="reproduce")
+
+
+class Backend(enum.StrEnum):
+    local = "local"
+    ray = "ray"
+
+
+JobsOpt = Annotated[
+    int | None,
+    typer.Option("--jobs", "-j", min=1, help="Parallel runs (default: all cores); 1 runs in this process."),
+]
+BackendOpt = Annotated[
+    Backend,
+    typer.Option(
+        help="Where runs execute: a local process pool, or Ray tasks (needs the ray extra of ferl)."
+    ),
+]
+AddressOpt = Annotated[
+    str | None, typer.Option(help="Ray cluster address ('auto', 'ray://host:10001'); default a local Ray.")
+]
+SweepOutOpt = Annotated[
+    Path | None, typer.Option("--out", "-o", help="Sweep directory (default: results/NAME).")
+]
+
+
+def _fail_text(message):
+    """:func:`fail` with a message taken literally (paths, TOML keys and pip extras contain brackets)."""
+    from rich.markup import escape
+
+    fail(escape(str(message)))
+
+
+def _say(message, markup=""):
+    from rich.markup import escape
+
+    console.print(f"{markup}{escape(message)}", highlight=False, soft_wrap=True)
+
+
+def _execute_sweep(configs, out, jobs, backend, address, progress):
+    """Run a validated sweep with a progress display and a result table."""
+    from rich.markup import escape
+
+    from ferl.experiments.backends import BackendUnavailable, default_jobs, import_ray
+    from ferl.experiments.sweep import finished_runs, run_name, run_sweep
+
+    if address is not None and backend is not Backend.ray:
+        fail("--address applies to --backend ray only")
+    if backend is Backend.ray:
+        try:
+            import_ray()
+        except BackendUnavailable as exc:
+            _fail_text(exc)
+    names = {run_name(c) for c in configs}
+    finished = {p.name for p in finished_runs(out)}
+    todo = len(names - finished)
+    workers = min(jobs or default_jobs(), max(todo, 1))
+    where = (
+        f"Ray at {address}"
+        if address
+        else "a local Ray"
+        if backend is Backend.ray
+        else f"{workers} process(es)"
+    )
+    _say(f"{len(names)} runs into {out}: {len(names & finished)} finished already, {todo} to do on {where}")
+    if finished - names:
+        _say(
+            f"{len(finished - names)} other finished runs in {out} (other sweep settings) are in its "
+            "summary table too",
+            markup="[yellow]note:[/] ",
+        )
+    try:
+        outcome = run_sweep(
+            configs,
+            out,
+            jobs=jobs,
+            backend=backend.value,
+            address=address,
+            progress=progress,
+            console=console,
+        )
+    except KeyboardInterrupt:
+        err_console.print("[bold red]interrupted:[/] finished runs are kept; run the same command to resume")
+        raise typer.Exit(code=130) from None
+    except (BackendUnavailable, ValueError, OSError) as exc:
+        _fail_text(exc)
+    table = Table(title="sweep", show_header=False)
+    rows = [
+        ("runs", str(outcome.total)),
+        ("done now", str(outcome.done)),
+        ("finished before (skipped)", str(outcome.skipped)),
+        ("diverged (of those done now)", str(outcome.diverged)),
+        ("failed", str(outcome.failed)),
+        ("wall time", f"{outcome.wall_seconds:.1f} s"),
+        ("summary", str(outcome.summary_path)),
+    ]
+    for key, value in rows:
+        table.add_row(key, value)
+    console.print(table)
+    for f in outcome.failures:
+        err_console.print(
+            f"[bold red]failed:[/] {escape(f.name)}: {escape(f.error)}", highlight=False, soft_wrap=True
+        )
+    if outcome.failures:
+        log = escape(str(out / "failures.log"))
+        err_console.print(
+            f"[bold red]{outcome.failed} run(s) failed[/] (tracebacks in {log}); "
+            "rerun the same command to retry them",
+            highlight=False,
+            soft_wrap=True,
+        )
+    return outcome
+
+
+def _write_report(out):
+    """Call ferl.analysis.report.write_report(out); a clear message if that module is not installed."""
+    from ferl.experiments.sweep import finished_runs, write_summary
+
+    if not finished_runs(out):
+        _fail_text(f"{out}: no finished runs here (no {out}/runs/<run>/run.json); run a sweep into it first")
+    try:
+        write_summary(out)  # the report reads a summary that agrees with the run directories
+    except OSError as exc:
+        _fail_text(exc)
+    try:
+        from ferl.analysis.report import write_report
+    except ModuleNotFoundError as exc:
+        if exc.name != "ferl.analysis.report":
+            raise
+        err_console.print(
+            "[yellow]report skipped:[/] ferl.analysis.report is not available in this installation; "
+            f"the results are in {out} (summary.parquet, runs/)",
+            highlight=False,
+            soft_wrap=True,
+        )
+        return None
+    try:
+        written = write_report(out)
+    except (ValueError, OSError) as exc:
+        _fail_text(f"report: {exc}")
+    if isinstance(written, dict):
+        _say("report written:")
+        for name, path in written.items():
+            _say(f"  {name}: {path}")
+    else:
+        _say(f"report written: {written if written is not None else out}")
+    return written
+
+
+@app.command()
+def sweep(
+    config: Annotated[Path, typer.Argument(help="Sweep TOML file (format: ferl.experiments.sweep_spec).")],
+    out: SweepOutOpt = None,
+    jobs: JobsOpt = None,
+    backend: BackendOpt = Backend.local,
+    address: AddressOpt = None,
+    progress: ProgressOpt = True,
+):
+    """Run every combination of a sweep file; finished runs are skipped, so rerun to resume."""
+    from ferl.experiments.sweep import load_sweep_spec
+
+    try:
+        configs = load_sweep_spec(config)
+    except ValueError as exc:
+        _fail_text(exc)
+    outcome = _execute_sweep(configs, out or Path("results") / config.stem, jobs, backend, address, progress)
+    if not outcome.ok:
+        raise typer.Exit(code=1)
+
+
+def _reproduce(preset, quick, runs, episodes, methods, out, jobs, backend, address, progress):
+    from ferl.experiments.config import METHODS
+    from ferl.experiments.sweep import expand_spec, preset_path, read_sweep_spec
+
+    name = f"{preset}-quick" if quick else preset
+    method_list = None
+    if methods is not None:
+        method_list = [m.strip() for m in methods.split(",") if m.strip()]
+        bad = [m for m in method_list if m not in METHODS]
+        if bad or not method_list:
+            _fail_text(
+                f"--methods: unknown method {bad[0] if bad else methods!r} (choose from {', '.join(METHODS)})"
+            )
+        method_list = list(dict.fromkeys(method_list))
+    try:
+        spec = read_sweep_spec(preset_path(name)).with_overrides(
+            runs=runs, episodes=episodes, methods=method_list
+        )
+        configs = expand_spec(spec)
+    except ValueError as exc:
+        _fail_text(exc)
+    out = out or Path("results") / name
+    outcome = _execute_sweep(configs, out, jobs, backend, address, progress)
+    if outcome.done or outcome.skipped:
+        _write_report(out)
+    if not outcome.ok:
+        raise typer.Exit(code=1)
+
+
+RunsOpt = Annotated[
+    int | None, typer.Option(min=1, help="Runs (seeds 0..N-1) per setting (default: the preset's).")
+]
+EpisodesOpt = Annotated[
+    int | None, typer.Option(min=1, help="Learning episodes per run (default: the preset's).")
+]
+MethodsOpt = Annotated[
+    str | None, typer.Option(help="Comma list of methods, e.g. scaled-ferl,ferl (default: all three).")
+]
+QuickOpt = Annotated[bool, typer.Option("--quick", help="The reduced preset (<name>-quick.toml): minutes.")]
+
+
+@reproduce_app.command("gridworld")
+def reproduce_gridworld(
+    quick: QuickOpt = False,
+    runs: RunsOpt = None,
+    episodes: Annotated[
+        int | None,
+        typer.Option(
+            min=1, help="Learning episodes per run (default 50000: the paper ran past 25,000; quick: 6000)."
+        ),
+    ] = None,
+    methods: MethodsOpt = None,
+    out: SweepOutOpt = None,
+    jobs: JobsOpt = None,
+    backend: BackendOpt = Backend.local,
+    address: AddressOpt = None,
+    progress: ProgressOpt = True,
+):
+    """Digit floor study (section 3.1): 3 methods x 9 exploration schedules x 20 runs, then the report."""
+    _reproduce("gridworld", quick, runs, episodes, methods, out, jobs, backend, address, progress)
+
+
+@reproduce_app.command("robot")
+def reproduce_robot(
+    quick: QuickOpt = False,
+    runs: RunsOpt = None,
+    episodes: Annotated[
+        int | None,
+        typer.Option(min=1, help="Learning episodes per run (default 5000, a placeholder; quick: 300)."),
+    ] = None,
+    methods: MethodsOpt = None,
+    out: SweepOutOpt = None,
+    jobs: JobsOpt = None,
+    backend: BackendOpt = Backend.local,
+    address: AddressOpt = None,
+    progress: ProgressOpt = True,
+):
+    """Robot navigation study (section 3.2): 1-4 goals x 3 methods x 10 runs, then the report."""
+    _reproduce("robot", quick, runs, episodes, methods, out, jobs, backend, address, progress)
+
+
+@app.command()
+def report(directory: Annotated[Path, typer.Argument(help="A sweep directory (with runs/).")]):
+    """Write the report (figures, tables) of a finished or partial sweep directory."""
+    _write_report(directory)
 
 
 def main():

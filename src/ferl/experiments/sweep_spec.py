@@ -1,0 +1,302 @@
+"""Sweep specifications: a TOML file describing a grid of learning runs, checked before anything runs.
+
+A sweep file (the shipped presets in ``ferl/presets/*.toml`` use the same format)::
+
+    task = "gridworld"                       # required: "gridworld" or "robot"
+    methods = ["scaled-ferl", "ferl", "nnrl"]  # required: non-empty list, no repeats
+    runs = 20                                # seeds 0..runs-1; or instead:
+    # seeds = [0, 1, 2, 7]                   # an explicit list of run seeds (exactly one of runs / seeds)
+    episodes = 50000                         # optional; default: config.DEFAULT_EPISODES of the task
+    description = "free text"                # optional; ignored
+
+    [grid]                                   # optional; the cartesian product of these lists is swept
+    tau0 = [0.5, 1.0, 2.0]
+    tauk = [0.01, 0.001, 0.0005]
+    # alpha, gamma, lam, hidden, scale (a number or "sqrt_inputs"), dtype ("float64"/"float32"),
+    # bias_init_std.  A single value instead of a list means that one value for every run.  A key
+    # left out takes the paper's Table 1 setting of each method (see ferl.experiments.config), so
+    # one file can hold all three methods with their own alpha, scale and (robot) tauk.
+
+    [env]                                    # optional; keyword arguments of the task's environment
+    images_per_state = 20                    # a single value: used as is
+    # n_goals = [1, 2, 3, 4]                 # a list: swept like a grid key (robot task)
+    # (to pass a list as one value, wrap it in another list: key = [[1, 2]])
+
+The runs of a sweep are every combination of method x env point x grid point x seed, in that order.
+Any unknown key, wrong type or out-of-range value is rejected with ``ValueError("FILE: KEY: reason")``
+before a single run starts: the whole grid is expanded and every point goes through
+:func:`ferl.experiments.config.resolve_config`, and the environment is built once for every distinct
+``[env]`` combination. Relative paths in ``[env]`` (``mnist_path``) are relative to the working directory.
+
+Every run has an id, :func:`run_id`: the first 12 hex digits of the sha256 of the sorted JSON of its
+resolved configuration, so the same configuration always maps to the same run directory
+(``<out>/runs/<task>-<method>-<run_id>``) and any changed value to a different one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+from ferl.experiments.config import METHODS, TASKS, RunConfig, resolve_config
+
+TOP_LEVEL_KEYS = ("task", "methods", "runs", "seeds", "episodes", "description", "grid", "env")
+#: Keys of ``[grid]``, in the order they are expanded (the order in the file does not matter).
+GRID_KEYS = ("tau0", "tauk", "alpha", "gamma", "lam", "hidden", "scale", "dtype", "bias_init_std")
+RUN_ID_LENGTH = 12
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A parsed, structurally checked sweep file; :func:`expand_spec` turns it into run configurations."""
+
+    task: str
+    methods: tuple[str, ...]
+    seeds: tuple[int, ...]
+    episodes: int | None = None
+    grid: dict = field(default_factory=dict)  # key -> tuple of values
+    env: dict = field(default_factory=dict)  # key -> tuple of values (a scalar becomes a 1-tuple)
+    source: str = "<sweep>"  # file name used in error messages
+    description: str = ""
+
+    def with_overrides(self, *, runs=None, seeds=None, episodes=None, methods=None):
+        """The same sweep with the seeds (``runs`` -> 0..runs-1), episodes or methods replaced."""
+        data = {}
+        if runs is not None:
+            data["runs"] = runs
+        if seeds is not None:
+            data["seeds"] = list(seeds)
+        if episodes is not None:
+            data["episodes"] = episodes
+        if methods is not None:
+            data["methods"] = list(methods)
+        changes = {}
+        if "runs" in data or "seeds" in data:
+            changes["seeds"] = _parse_seeds(data, self.source)
+        if "episodes" in data:
+            changes["episodes"] = _parse_episodes(data["episodes"], self.source)
+        if "methods" in data:
+            changes["methods"] = _parse_methods(data["methods"], self.source)
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def n_runs(self):
+        sizes = [len(v) for v in (*self.grid.values(), *self.env.values())]
+        return len(self.methods) * len(self.seeds) * math.prod(sizes)
+
+
+def _err(source, key, message):
+    return ValueError(f"{source}: {key}: {message}")
+
+
+def _is_int(value):
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _parse_seeds(data, source):
+    if "runs" in data and "seeds" in data:
+        raise _err(source, "runs", "give either runs or seeds, not both")
+    if "runs" in data:
+        runs = data["runs"]
+        if not _is_int(runs) or runs < 1:
+            raise _err(source, "runs", f"must be a positive integer, got {runs!r}")
+        return tuple(range(runs))
+    if "seeds" in data:
+        seeds = data["seeds"]
+        if not isinstance(seeds, list) or not seeds:
+            raise _err(source, "seeds", f"must be a non-empty list of integers, got {seeds!r}")
+        for s in seeds:
+            if not _is_int(s) or s < 0:
+                raise _err(source, "seeds", f"every seed must be an integer >= 0, got {s!r}")
+        if len(set(seeds)) != len(seeds):
+            raise _err(source, "seeds", f"repeated seeds in {seeds!r}")
+        return tuple(seeds)
+    raise _err(source, "runs", "missing: give runs = N (seeds 0..N-1) or seeds = [...]")
+
+
+def _parse_episodes(episodes, source):
+    if episodes is None:
+        return None
+    if not _is_int(episodes) or episodes < 1:
+        raise _err(source, "episodes", f"must be a positive integer, got {episodes!r}")
+    return episodes
+
+
+def _parse_methods(methods, source):
+    if not isinstance(methods, list) or not methods:
+        raise _err(source, "methods", f"must be a non-empty list of {', '.join(METHODS)}, got {methods!r}")
+    for m in methods:
+        if m not in METHODS:
+            raise _err(source, "methods", f"unknown method {m!r} (choose from {', '.join(METHODS)})")
+    if len(set(methods)) != len(methods):
+        raise _err(source, "methods", f"repeated methods in {methods!r}")
+    return tuple(methods)
+
+
+def _parse_table(table, name, source, allowed=None):
+    if not isinstance(table, dict):
+        raise _err(source, name, f"must be a table ([{name}]), got {table!r}")
+    out = {}
+    for key, value in table.items():
+        if allowed is not None and key not in allowed:
+            raise _err(source, f"{name}.{key}", f"unknown key (known: {', '.join(allowed)})")
+        if isinstance(value, dict):
+            raise _err(source, f"{name}.{key}", "must be a value or a list of values, not a table")
+        values = value if isinstance(value, list) else [value]
+        if not values:
+            raise _err(source, f"{name}.{key}", "empty list: nothing to sweep")
+        keys = [json.dumps(v, sort_keys=True) for v in values]
+        if len(set(keys)) != len(keys):
+            raise _err(source, f"{name}.{key}", f"repeated values in {value!r}")
+        out[key] = tuple(values)
+    if allowed is not None:
+        out = {k: out[k] for k in allowed if k in out}  # canonical order
+    return out
+
+
+def parse_sweep_spec(data: dict, source="<sweep>") -> SweepSpec:
+    """Check the structure of a sweep file already read into a dict (values are checked by expand)."""
+    unknown = [k for k in data if k not in TOP_LEVEL_KEYS]
+    if unknown:
+        raise _err(source, unknown[0], f"unknown key (known: {', '.join(TOP_LEVEL_KEYS)})")
+    if "task" not in data:
+        raise _err(source, "task", f"missing (one of {', '.join(TASKS)})")
+    if data["task"] not in TASKS:
+        raise _err(source, "task", f"must be one of {', '.join(TASKS)}, got {data['task']!r}")
+    if "methods" not in data:
+        raise _err(source, "methods", f"missing (a list of {', '.join(METHODS)})")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise _err(source, "description", "must be a string")
+    return SweepSpec(
+        task=data["task"],
+        methods=_parse_methods(data["methods"], source),
+        seeds=_parse_seeds(data, source),
+        episodes=_parse_episodes(data.get("episodes"), source),
+        grid=_parse_table(data.get("grid", {}), "grid", source, allowed=GRID_KEYS),
+        env=_parse_table(data.get("env", {}), "env", source),
+        source=source,
+        description=description,
+    )
+
+
+def read_sweep_spec(path) -> SweepSpec:
+    """Read and structurally check a sweep TOML file."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such sweep file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path.name}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read ({exc.strerror})") from None
+    return parse_sweep_spec(data, source=path.name)
+
+
+def _points(table):
+    keys = list(table)
+    for combo in itertools.product(*(table[k] for k in keys)):
+        yield dict(zip(keys, combo, strict=True))
+
+
+def _config_key(message, grid_point, env_point):
+    """The sweep-file key a ``resolve_config`` error is about (its message starts with the parameter)."""
+    match = re.match(r"\s*(\w+)", message)
+    word = match.group(1) if match else ""
+    if word in grid_point:
+        return f"grid.{word}"
+    if word in env_point:
+        return f"env.{word}"
+    return {"task": "task", "method": "methods", "episodes": "episodes", "seed": "seeds"}.get(word)
+
+
+def _env_key(message, env_point):
+    named = [k for k in env_point if re.search(rf"\b{re.escape(k)}\b", message)]
+    return f"env.{named[0]}" if len(named) == 1 else "env"
+
+
+def check_env(task, env_point, source="<sweep>"):
+    """Build the task's environment with ``env_point`` once, so a bad option fails before any run."""
+    import gymnasium as gym
+
+    from ferl.experiments.train import ENV_IDS
+
+    try:
+        env = gym.make(ENV_IDS[task], **env_point)
+    except Exception as exc:  # the environments raise TypeError/ValueError, a loader may raise more
+        message = str(exc).split(" was raised from the environment creator")[0]
+        raise _err(source, _env_key(message, env_point), message) from None
+    env.close()
+
+
+def expand_spec(spec: SweepSpec, *, check_envs=True) -> list[RunConfig]:
+    """Every run of the sweep as a resolved :class:`RunConfig`; ``ValueError`` naming the first bad key."""
+    env_points = list(_points(spec.env))
+    if check_envs:
+        for env_point in env_points:
+            check_env(spec.task, env_point, spec.source)
+    configs, seen = [], set()
+    for method in spec.methods:
+        for env_point in env_points:
+            for grid_point in _points(spec.grid):
+                for seed in spec.seeds:
+                    try:
+                        config = resolve_config(
+                            spec.task,
+                            method,
+                            episodes=spec.episodes,
+                            seed=seed,
+                            env_kwargs=env_point,
+                            **grid_point,
+                        )
+                    except (ValueError, TypeError) as exc:
+                        key = _config_key(str(exc), grid_point, env_point)
+                        if key is None:
+                            point = ", ".join(f"{k}={v!r}" for k, v in {**grid_point, **env_point}.items())
+                            key = f"{method}, seed {seed}" + (f", {point}" if point else "")
+                        raise _err(spec.source, key, str(exc)) from None
+                    rid = run_id(config)
+                    if rid not in seen:  # two grid points may resolve to the same run
+                        seen.add(rid)
+                        configs.append(config)
+    return configs
+
+
+def load_sweep_spec(path) -> list[RunConfig]:
+    """Read a sweep TOML file and return every run it describes, all validated."""
+    return expand_spec(read_sweep_spec(path))
+
+
+def run_id(config: RunConfig) -> str:
+    """Short sha256 of the sorted JSON of the run's full resolved configuration."""
+    blob = json.dumps(config.to_dict(), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:RUN_ID_LENGTH]
+
+
+def run_name(config: RunConfig) -> str:
+    """The run's directory name: ``<task>-<method>-<run_id>``."""
+    return f"{config.task}-{config.method}-{run_id(config)}"
+
+
+def preset_names() -> list[str]:
+    """Names of the shipped presets (``ferl/presets/<name>.toml``)."""
+    folder = resources.files("ferl") / "presets"
+    return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def preset_path(name) -> Path:
+    """Path of a shipped preset sweep file, e.g. ``preset_path("gridworld-quick")``."""
+    path = resources.files("ferl") / "presets" / f"{name}.toml"
+    if not path.is_file():
+        raise ValueError(f"no preset named {name!r} (available: {', '.join(preset_names())})")
+    return Path(str(path))

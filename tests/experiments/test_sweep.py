@@ -1,0 +1,527 @@
+"""Sweeps: the TOML format and its checks, run ids, resuming, the summary table, backends, the CLI."""
+
+import dataclasses
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import types
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from typer.testing import CliRunner
+
+from ferl.cli import app
+from ferl.experiments import results
+from ferl.experiments.backends import BackendUnavailable
+from ferl.experiments.config import RunConfig, resolve_config
+from ferl.experiments.sweep import (
+    build_summary,
+    expand_spec,
+    finished_runs,
+    load_sweep_spec,
+    preset_names,
+    preset_path,
+    read_sweep_spec,
+    run_id,
+    run_name,
+    run_sweep,
+)
+
+runner = CliRunner()
+
+TINY = """
+task = "gridworld"
+methods = ["scaled-ferl", "ferl"]
+runs = 2
+episodes = 20
+
+[grid]
+tau0 = [0.5, 1.0]
+"""
+
+
+def write_toml(tmp_path, text=TINY, name="sweep.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def tiny_configs(episodes=20, methods=("scaled-ferl", "ferl"), seeds=(0, 1), tau0s=(0.5, 1.0)):
+    return [
+        resolve_config("gridworld", m, episodes=episodes, seed=s, tau0=t)
+        for m in methods
+        for t in tau0s
+        for s in seeds
+    ]
+
+
+def run_files(out):
+    """Every finished run of a sweep directory: run.json (minus wall time), episodes, parameters."""
+    runs = {}
+    for directory in finished_runs(out):
+        summary = json.loads((directory / results.RUN_FILE).read_text())
+        summary.pop("wall_seconds")
+        with np.load(directory / results.PARAMS_FILE) as params:
+            arrays = {k: params[k] for k in params.files}
+        runs[directory.name] = (summary, results.read_episodes(directory / results.EPISODES_FILE), arrays)
+    return runs
+
+
+def assert_same_sweep(a, b):
+    runs_a, runs_b = run_files(a), run_files(b)
+    assert sorted(runs_a) == sorted(runs_b)
+    for name in runs_a:
+        (sum_a, ep_a, par_a), (sum_b, ep_b, par_b) = runs_a[name], runs_b[name]
+        assert json.dumps(sum_a, sort_keys=True) == json.dumps(sum_b, sort_keys=True), name
+        assert sorted(ep_a) == sorted(ep_b)
+        for col in ep_a:
+            np.testing.assert_array_equal(ep_a[col], ep_b[col], err_msg=f"{name}: {col}")
+        assert sorted(par_a) == sorted(par_b)
+        for key in par_a:
+            np.testing.assert_array_equal(par_a[key], par_b[key], err_msg=f"{name}: {key}")
+    for out in (a, b):
+        assert not list((out / "runs").glob(".tmp-*")), "temporary run directories left behind"
+    table_a = pq.read_table(a / "summary.parquet").drop_columns(["wall_seconds"])
+    table_b = pq.read_table(b / "summary.parquet").drop_columns(["wall_seconds"])
+    assert table_a.equals(table_b)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The tiny sweep of TINY, uninterrupted, in this process."""
+    out = tmp_path_factory.mktemp("reference")
+    outcome = run_sweep(tiny_configs(), out, jobs=1, progress=False)
+    return out, outcome
+
+
+# --- the sweep file -------------------------------------------------------------------------------
+
+
+def test_spec_parsing(tmp_path):
+    spec = read_sweep_spec(write_toml(tmp_path))
+    assert spec.task == "gridworld"
+    assert spec.methods == ("scaled-ferl", "ferl")
+    assert spec.seeds == (0, 1)
+    assert spec.episodes == 20
+    assert spec.grid == {"tau0": (0.5, 1.0)}
+    seeds = read_sweep_spec(write_toml(tmp_path, TINY.replace("runs = 2", "seeds = [3, 7, 11]")))
+    assert seeds.seeds == (3, 7, 11)
+    configs = expand_spec(seeds)
+    assert sorted({c.seed for c in configs}) == [3, 7, 11]
+    assert {c.method for c in configs} == {"scaled-ferl", "ferl"}
+    assert {c.tau0 for c in configs} == {0.5, 1.0}
+    # keys left out take each method's Table 1 setting
+    assert {(c.method, round(c.alpha, 9)) for c in configs} == {("scaled-ferl", 0.28), ("ferl", 0.001)}
+
+
+@pytest.mark.parametrize(
+    ("edit", "key"),
+    [
+        (lambda t: "foo = 1\n" + t, "foo"),
+        (lambda t: t.replace("tau0 = [0.5, 1.0]", "taux = [0.5]"), "grid.taux"),
+        (lambda t: t.replace("tau0 = [0.5, 1.0]", "tau0 = [0.5, -1.0]"), "grid.tau0"),
+        (lambda t: t.replace("tau0 = [0.5, 1.0]", "tau0 = []"), "grid.tau0"),
+        (lambda t: t.replace("tau0 = [0.5, 1.0]", "tauk = [0.01, 0.01]"), "grid.tauk"),
+        (lambda t: t.replace("tau0 = [0.5, 1.0]", 'hidden = [20, "many"]'), "grid.hidden"),
+        (lambda t: t.replace("tau0 = [0.5, 1.0]", 'dtype = "float16"'), "grid.dtype"),
+        (lambda t: t.replace("tau0 = [0.5, 1.0]", "gamma = 1.5"), "grid.gamma"),
+        (lambda t: t.replace('"ferl"]', '"nnrl"]').replace("tau0 = [0.5, 1.0]", "scale = 2.0"), "grid.scale"),
+        (lambda t: t.replace('"ferl"]', '"sarsa"]'), "methods"),
+        (lambda t: t.replace('methods = ["scaled-ferl", "ferl"]', "methods = []"), "methods"),
+        (lambda t: t.replace('task = "gridworld"', 'task = "maze"'), "task"),
+        (lambda t: t.replace("runs = 2", "runs = 0"), "runs"),
+        (lambda t: t.replace("runs = 2", "runs = 2\nseeds = [1]"), "runs"),
+        (lambda t: t.replace("runs = 2", "seeds = [1, -2]"), "seeds"),
+        (lambda t: t.replace("episodes = 20", "episodes = 0"), "episodes"),
+        (lambda t: t + "\n[env]\nimages_per_state = [20, 0]\n", "env.images_per_state"),
+        (lambda t: t + "\n[env]\nwalls = 3\n", "env.walls"),
+    ],
+)
+def test_bad_spec_names_the_key(tmp_path, edit, key):
+    path = write_toml(tmp_path, edit(TINY), name="bad.toml")
+    with pytest.raises(ValueError) as info:
+        load_sweep_spec(path)
+    assert str(info.value).startswith(f"bad.toml: {key}: "), str(info.value)
+
+
+def test_invalid_toml_and_missing_file(tmp_path):
+    with pytest.raises(ValueError, match="bad.toml: not valid TOML"):
+        load_sweep_spec(write_toml(tmp_path, "task = [", name="bad.toml"))
+    with pytest.raises(ValueError, match="no such sweep file"):
+        load_sweep_spec(tmp_path / "nope.toml")
+
+
+def test_grid_expansion_count(tmp_path):
+    text = """
+    task = "gridworld"
+    methods = ["scaled-ferl", "ferl", "nnrl"]
+    runs = 4
+    [grid]
+    tau0 = [0.5, 1.0, 2.0]
+    tauk = [0.01, 0.001]
+    lam = 0.7
+    [env]
+    images_per_state = [5, 10]
+    """
+    spec = read_sweep_spec(write_toml(tmp_path, text))
+    configs = expand_spec(spec)
+    assert len(configs) == spec.n_runs == 3 * 3 * 2 * 4 * 2
+    assert len({run_id(c) for c in configs}) == len(configs)
+    assert {c.lam for c in configs} == {0.7}
+    assert {c.env_kwargs["images_per_state"] for c in configs} == {5, 10}
+    assert {c.episodes for c in configs} == {10_000}  # the task default when episodes is left out
+
+
+def test_overrides_of_a_spec(tmp_path):
+    spec = read_sweep_spec(write_toml(tmp_path)).with_overrides(runs=3, episodes=7, methods=["nnrl"])
+    configs = expand_spec(spec)
+    assert len(configs) == 3 * 2
+    assert {(c.method, c.episodes) for c in configs} == {("nnrl", 7)}
+
+
+def test_presets_expand_to_the_paper_grids():
+    assert {"gridworld", "gridworld-quick", "robot", "robot-quick"} <= set(preset_names())
+    full = expand_spec(read_sweep_spec(preset_path("gridworld")))
+    assert len(full) == 540
+    assert {(c.tau0, c.tauk) for c in full} == {
+        (t0, tk) for t0 in (0.5, 1.0, 2.0) for tk in (0.01, 0.001, 0.0005)
+    }
+    assert {c.episodes for c in full} == {50_000}
+    assert {c.seed for c in full} == set(range(20))
+    quick = expand_spec(read_sweep_spec(preset_path("gridworld-quick")))
+    assert len(quick) == 24 and {c.episodes for c in quick} == {6000}
+    # robot presets: checked as configurations only (the environment is not built here)
+    robot = expand_spec(read_sweep_spec(preset_path("robot")), check_envs=False)
+    assert len(robot) == 4 * 3 * 10
+    assert {c.env_kwargs["n_goals"] for c in robot} == {1, 2, 3, 4}
+    assert {(c.method, c.tauk) for c in robot} == {("scaled-ferl", 0.01), ("ferl", 0.002), ("nnrl", 0.002)}
+    assert len(expand_spec(read_sweep_spec(preset_path("robot-quick")), check_envs=False)) == 12
+    with pytest.raises(ValueError, match="no preset named"):
+        preset_path("nope")
+
+
+def test_run_id_is_stable_and_changes_with_every_value():
+    config = resolve_config("gridworld", "ferl", episodes=20, seed=3, env_kwargs={"images_per_state": 5})
+    same = resolve_config("gridworld", "ferl", episodes=20, seed=3, env_kwargs={"images_per_state": 5})
+    assert run_id(config) == run_id(same)
+    assert len(run_id(config)) == 12 and int(run_id(config), 16) >= 0
+    assert run_name(config) == f"gridworld-ferl-{run_id(config)}"
+    changes = {
+        "method": "nnrl",
+        "episodes": 21,
+        "seed": 4,
+        "tau0": 1.0,
+        "tauk": 0.001,
+        "alpha": 0.002,
+        "gamma": 0.9,
+        "lam": 0.7,
+        "hidden": 10,
+        "scale": 2.0,
+        "dtype": "float32",
+        "bias_init_std": 0.1,
+        "env_kwargs": {"images_per_state": 6},
+        "task": "robot",
+    }
+    assert set(changes) == {f.name for f in dataclasses.fields(config)}
+    ids = {run_id(dataclasses.replace(config, **{k: v})) for k, v in changes.items()}
+    assert len(ids) == len(changes) and run_id(config) not in ids
+
+
+# --- running, resuming, the summary -----------------------------------------------------------------
+
+
+def test_sweep_writes_runs_and_skips_them_on_rerun(reference, tmp_path):
+    out, outcome = reference
+    assert (outcome.total, outcome.done, outcome.skipped, outcome.failed) == (8, 8, 0, 0)
+    assert outcome.summary_path == out / "summary.parquet"
+    dirs = finished_runs(out)
+    assert [d.name for d in dirs] == sorted(run_name(c) for c in tiny_configs())
+    for d in dirs:
+        assert {p.name for p in d.iterdir()} == {
+            "run.json",
+            "episodes.parquet",
+            "params.npz",
+            "learning_curve.png",
+        }
+    stamps = {d.name: (d / "run.json").stat().st_mtime_ns for d in dirs}
+    again = run_sweep(tiny_configs(), out, jobs=1, progress=False)
+    assert (again.done, again.skipped, again.failed) == (0, 8, 0)
+    assert stamps == {d.name: (d / "run.json").stat().st_mtime_ns for d in finished_runs(out)}
+
+
+def test_stale_tmp_and_unfinished_runs_are_redone(reference, tmp_path):
+    ref_out, _ = reference
+    out = tmp_path / "sweep"
+    configs = tiny_configs()
+    run_sweep(configs[:3], out, jobs=1, progress=False)
+    runs_dir = out / "runs"
+    # an unfinished run: its directory without run.json (as left by an older writer)
+    unfinished = runs_dir / run_name(configs[0])
+    (unfinished / "run.json").unlink()
+    # a stale temporary directory of a dead process, and one of a live process (another sweep)
+    stale = runs_dir / f".tmp-{run_name(configs[3])}-999999999"
+    stale.mkdir()
+    (stale / "episodes.parquet").write_bytes(b"half written")
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        live = runs_dir / f".tmp-{run_name(configs[4])}-{sleeper.pid}"
+        live.mkdir()
+        outcome = run_sweep(configs, out, jobs=1, progress=False)
+        assert live.is_dir(), "the temporary directory of a running process was deleted"
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    live.rmdir()
+    assert (outcome.done, outcome.skipped) == (6, 2)
+    assert not stale.exists()
+    assert_same_sweep(out, ref_out)
+
+
+def test_summary_matches_run_directories(reference, tmp_path):
+    out, _ = reference
+    table = pq.read_table(out / "summary.parquet")
+    assert table.equals(build_summary(out))
+    rows = table.to_pylist()
+    assert len(rows) == 8
+    for row in rows:
+        summary = json.loads((out / "runs" / row["run_dir"] / "run.json").read_text())
+        assert row["run_id"] == row["run_dir"].rsplit("-", 1)[1] == run_id(RunConfig(**summary["config"]))
+        for key, value in summary["config"].items():
+            if key == "env_kwargs":
+                assert json.loads(row["env_kwargs"]) == value
+            else:
+                assert row[key] == value, key
+        for key in (
+            "success",
+            "greedy_optimal_fraction",
+            "final_mean_reward",
+            "final_mean_steps",
+            "total_steps",
+            "diverged",
+            "diverged_episode",
+            "wall_seconds",
+        ):
+            assert row[key] == summary[key], key
+    assert {"run_id", "task", "method", "seed", "tau0", "tauk", "alpha", "scale"} <= set(table.column_names)
+
+
+def test_summary_is_rebuilt_from_the_directories(tmp_path):
+    out = tmp_path / "s"
+    configs = tiny_configs(seeds=(0,), tau0s=(0.5,))
+    run_sweep(configs, out, jobs=1, progress=False)
+    assert pq.read_table(out / "summary.parquet").num_rows == 2
+    shutil.rmtree(finished_runs(out)[0])
+    run_sweep([], out, jobs=1, progress=False)
+    assert pq.read_table(out / "summary.parquet").num_rows == 1
+
+
+def test_diverged_and_failing_runs_do_not_stop_the_sweep(tmp_path):
+    good = resolve_config("gridworld", "ferl", episodes=20, seed=0)
+    diverging = resolve_config("gridworld", "nnrl", episodes=20, seed=0, alpha=100.0)
+    broken = resolve_config("gridworld", "ferl", episodes=20, seed=1, env_kwargs={"mnist_path": "/no/mnist"})
+    outcome = run_sweep([broken, diverging, good], tmp_path, jobs=1, progress=False)
+    assert (outcome.done, outcome.diverged, outcome.failed) == (2, 1, 1)
+    assert outcome.failures[0].name == run_name(broken)
+    assert "/no/mnist" in outcome.failures[0].error
+    assert run_name(broken) in (tmp_path / "failures.log").read_text()
+    table = pq.read_table(tmp_path / "summary.parquet").to_pylist()
+    assert sorted((r["method"], r["diverged"]) for r in table) == [("ferl", False), ("nnrl", True)]
+    # the failed run is retried on the next call; fixed here by dropping it, which clears the log
+    assert run_sweep([diverging, good], tmp_path, jobs=1, progress=False).ok
+    assert not (tmp_path / "failures.log").exists()
+
+
+def test_pool_gives_the_same_results_as_one_process(reference, tmp_path):
+    ref_out, _ = reference
+    outcome = run_sweep(tiny_configs(), tmp_path, jobs=2, progress=False)
+    assert (outcome.done, outcome.failed) == (8, 0)
+    assert_same_sweep(tmp_path, ref_out)
+
+
+def _wait_for_runs(out, n, proc, limit=60):
+    deadline = time.monotonic() + limit
+    while time.monotonic() < deadline:
+        if len(finished_runs(out)) >= n:
+            return
+        if proc.poll() is not None:
+            pytest.fail(f"sweep ended before {n} runs finished: {proc.stdout.read()}")
+        time.sleep(0.005)
+    pytest.fail(f"{n} runs did not finish in {limit} s")
+
+
+def test_sigkill_and_resume_gives_the_uninterrupted_results(tmp_path):
+    text = TINY.replace("episodes = 20", "episodes = 150").replace("runs = 2", "runs = 3")
+    toml = write_toml(tmp_path, text)
+    total = 2 * 2 * 3
+    reference = tmp_path / "reference"
+    run_sweep(load_sweep_spec(toml), reference, jobs=1, progress=False)
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-c", "from ferl.cli import main; main()", "sweep", str(toml), "--out", str(out)]
+    # kill -9 (the whole process group: driver and pool workers) twice at different points, then finish
+    for kill_after, jobs in ((2, "1"), (6, "2")):
+        proc = subprocess.Popen(
+            [*cmd, "--jobs", jobs, "--no-progress"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            start_new_session=True,
+        )
+        try:
+            _wait_for_runs(out, kill_after, proc)
+        finally:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        finished = len(finished_runs(out))
+        assert kill_after <= finished < total, "the sweep was not interrupted"
+    done = subprocess.run([*cmd, "--jobs", "1", "--no-progress"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert_same_sweep(out, reference)
+
+
+def test_ray_backend_gives_the_same_results(reference, tmp_path):
+    ray = pytest.importorskip("ray")
+    ref_out, _ = reference
+    configs = tiny_configs()[:2]  # 2 runs of 20 episodes
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        outcome = run_sweep(configs, tmp_path, backend="ray", progress=False)
+    finally:
+        ray.shutdown()
+    assert (outcome.done, outcome.failed) == (2, 0)
+    ref = run_files(ref_out)
+    got = run_files(tmp_path)
+    assert sorted(got) == sorted(run_name(c) for c in configs)
+    for name, (summary, episodes, params) in got.items():
+        assert json.dumps(summary, sort_keys=True) == json.dumps(ref[name][0], sort_keys=True)
+        for col in episodes:
+            np.testing.assert_array_equal(episodes[col], ref[name][1][col])
+        for key in params:
+            np.testing.assert_array_equal(params[key], ref[name][2][key])
+
+
+def test_ray_missing_is_one_clear_error(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "ray", None)
+    with pytest.raises(BackendUnavailable, match=r'pip install "ferl\[ray\]"'):
+        run_sweep(tiny_configs()[:1], tmp_path, backend="ray", progress=False)
+    result = runner.invoke(
+        app, ["sweep", str(write_toml(tmp_path)), "--out", str(tmp_path), "--backend", "ray"]
+    )
+    assert result.exit_code == 2
+    assert 'pip install "ferl[ray]"' in result.output
+    assert "Traceback" not in result.output
+
+
+def test_bad_api_arguments(tmp_path):
+    with pytest.raises(ValueError, match="backend"):
+        run_sweep([], tmp_path, backend="slurm")
+    with pytest.raises(ValueError, match="jobs"):
+        run_sweep([], tmp_path, jobs=0)
+    with pytest.raises(ValueError, match="address"):
+        run_sweep([], tmp_path, address="auto")
+
+
+# --- the command line -------------------------------------------------------------------------------
+
+
+def test_cli_sweep(reference, tmp_path):
+    ref_out, _ = reference
+    out = tmp_path / "out"
+    result = runner.invoke(
+        app, ["sweep", str(write_toml(tmp_path)), "--out", str(out), "-j", "1", "--no-progress"]
+    )
+    assert result.exit_code == 0, result.output
+    assert "8 runs" in result.output
+    assert_same_sweep(out, ref_out)
+    again = runner.invoke(app, ["sweep", str(write_toml(tmp_path)), "--out", str(out), "--no-progress"])
+    assert again.exit_code == 0, again.output
+    assert "8 finished already, 0 to do" in " ".join(again.output.split())
+
+
+def test_cli_sweep_bad_key_exits_2(tmp_path):
+    path = write_toml(tmp_path, TINY.replace("tau0 = [0.5, 1.0]", "tua0 = [0.5]"), name="oops.toml")
+    result = runner.invoke(app, ["sweep", str(path), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2
+    assert "oops.toml: grid.tua0" in result.output
+    assert "Traceback" not in result.output
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_sweep_failing_run_exits_1(tmp_path, monkeypatch):
+    import ferl.experiments.train as train_module
+
+    real_train = train_module.train
+
+    def flaky(config, *args, **kwargs):
+        if config.seed == 1:
+            raise RuntimeError("boom")
+        return real_train(config, *args, **kwargs)
+
+    monkeypatch.setattr(train_module, "train", flaky)
+    text = TINY.replace('"scaled-ferl", ', "").replace("tau0 = [0.5, 1.0]", "")
+    result = runner.invoke(app, ["sweep", str(write_toml(tmp_path, text)), "--out", str(tmp_path), "-j", "1"])
+    assert result.exit_code == 1
+    broken = resolve_config("gridworld", "ferl", episodes=20, seed=1)
+    assert f"{run_name(broken)}: RuntimeError: boom" in result.output
+    assert len(finished_runs(tmp_path)) == 1
+
+
+@pytest.fixture
+def fake_report(monkeypatch):
+    calls = []
+    module = types.ModuleType("ferl.analysis.report")
+    module.write_report = lambda out_dir: calls.append(out_dir) or (out_dir / "report.md")
+    monkeypatch.setitem(sys.modules, "ferl.analysis.report", module)
+    return calls
+
+
+def test_cli_reproduce_gridworld_quick_smoke(tmp_path, fake_report):
+    out = tmp_path / "repro"
+    args = ["reproduce", "gridworld", "--quick", "--runs", "1", "--episodes", "20", "--methods", "ferl"]
+    result = runner.invoke(app, [*args, "--out", str(out), "--jobs", "1", "--no-progress"])
+    assert result.exit_code == 0, result.output
+    configs = [json.loads((d / "run.json").read_text())["config"] for d in finished_runs(out)]
+    assert sorted((c["method"], c["tau0"], c["tauk"], c["episodes"], c["seed"]) for c in configs) == [
+        ("ferl", 0.5, 0.01, 20, 0),
+        ("ferl", 1.0, 0.01, 20, 0),
+    ]
+    assert fake_report == [out]
+    assert "report written" in result.output
+
+
+def test_cli_reproduce_bad_methods(tmp_path, fake_report):
+    result = runner.invoke(app, ["reproduce", "gridworld", "--methods", "ferl,sarsa", "--out", str(tmp_path)])
+    assert result.exit_code == 2
+    assert "sarsa" in result.output
+    assert fake_report == []
+
+
+def test_cli_report(reference, tmp_path, fake_report, monkeypatch):
+    out, _ = reference
+    empty = runner.invoke(app, ["report", str(tmp_path)])
+    assert empty.exit_code == 2
+    assert "no finished runs" in empty.output
+    result = runner.invoke(app, ["report", str(out)])
+    assert result.exit_code == 0, result.output
+    assert fake_report == [out]
+    monkeypatch.setitem(sys.modules, "ferl.analysis.report", None)  # the module not installed
+    missing = runner.invoke(app, ["report", str(out)])
+    assert missing.exit_code == 0
+    assert "report skipped" in missing.output
+
+
+def test_progress_display_is_one_bar_for_the_sweep(tmp_path):
+    import io
+
+    from rich.console import Console
+
+    buffer = io.StringIO()
+    console = Console(file=buffer, width=120, force_terminal=False)
+    outcome = run_sweep(tiny_configs(seeds=(0,), tau0s=(0.5,)), tmp_path, jobs=1, console=console)
+    assert outcome.done == 2
+    text = buffer.getvalue()
+    assert "2/2" in text and "diverged 0" in text and "failed 0" in text
