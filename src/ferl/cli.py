@@ -126,7 +126,7 @@ def _print_summary(summary, out):
         failed = ", ".join(summary["failed_pairs"]) or "none"
         rows.append(("success (every start area and goal learned)", str(summary["success"])))
         rows.append(("unlearned start->goal pairs", failed))
-        rows.append(("greedy success from area centres", f"{summary['greedy_success_fraction']:.2f}"))
+        rows.append(("final policy solves, from area centres", f"{summary['policy_success_fraction']:.2f}"))
     if summary["diverged"]:
         rows.append(("DIVERGED in episode", str(summary["diverged_episode"])))
     wall = summary["wall_seconds"]
@@ -502,6 +502,127 @@ def reproduce_robot(
 def report(directory: Annotated[Path, typer.Argument(help="A sweep directory (with runs/).")]):
     """Write the report (figures, tables) of a finished or partial sweep directory."""
     _write_report(directory)
+
+
+# --- ferl animate -----------------------------------------------------------------------------------
+
+
+def _animate_start(case, start, goal):
+    """``(start area or None, goal corner or None)`` from ``--case`` or ``--start`` / ``--goal``."""
+    from ferl.envs.robot_world import CORNERS, START_AREAS
+
+    if case is not None and (start is not None or goal is not None):
+        fail("give either --case or --start/--goal, not both")
+    if case is not None:
+        parts = case.split("->")
+        if len(parts) != 2:
+            _fail_text(f"--case must look like S->NE (start area->goal corner), got {case!r}")
+        start, goal = (p.strip() for p in parts)
+    if start is not None and start.upper() not in START_AREAS:
+        _fail_text(f"unknown start area {start!r} (choose from {', '.join(START_AREAS)})")
+    if goal is not None and goal.upper() not in CORNERS:
+        _fail_text(f"unknown goal corner {goal!r} (choose from {', '.join(CORNERS)})")
+    return (start.upper() if start else None), (goal.upper() if goal else None)
+
+
+def _record_from(env, policy, path, options, seed, max_steps):
+    """:func:`ferl.envs.visual_navigation.record_episode` with reset options (a start pose, a goal)."""
+    from ferl.envs.visual_navigation import save_episode_animation
+
+    obs, _ = env.reset(seed=seed, options=options)
+    frames = [env.render()]
+    steps, terminated, truncated, total = 0, False, False, 0.0
+    while steps < max_steps and not (terminated or truncated):
+        obs, reward, terminated, truncated, _ = env.step(policy(obs))
+        total += float(reward)
+        steps += 1
+        frames.append(env.render())
+    fps = env.metadata.get("render_fps", 10)
+    return {
+        "steps": steps,
+        "return": total,
+        "terminated": terminated,
+        "path": save_episode_animation(frames, path, fps),
+    }
+
+
+@app.command()
+def animate(
+    run_dir: Annotated[Path, typer.Argument(help="A robot run directory (with run.json).")],
+    case: Annotated[
+        str | None, typer.Option(help="A start->goal case, e.g. S->NE or N->SW (Figure 8's cases).")
+    ] = None,
+    start: Annotated[
+        str | None, typer.Option(help="Starting area S, N, E or W: its centre, facing the outer wall.")
+    ] = None,
+    goal: Annotated[
+        str | None, typer.Option(help="Goal corner SW, SE, NE or NW (in the run's goal set).")
+    ] = None,
+    out: Annotated[
+        Path, typer.Option("--out", "-o", help="Animation file (.gif, or .mp4 with imageio).")
+    ] = Path("episode.gif"),
+    seed: Annotated[int, typer.Option(help="Episode seed (wheel noise; start and goal when not given).")] = 0,
+    max_steps: Annotated[int, typer.Option(min=0, help="Stop the episode after this many steps.")] = 2000,
+):
+    """Record the end-of-learning policy of a finished robot run as an animation of one episode."""
+    import gymnasium as gym
+
+    from ferl.agents.sarsa import softmax_sample
+    from ferl.analysis.robot_trajectories import FACING_WALL, start_area_centre
+    from ferl.envs.robot_world import CORNERS
+    from ferl.envs.visual_navigation import record_episode
+    from ferl.experiments import results
+    from ferl.experiments.train import load_run
+
+    if not run_dir.is_dir():
+        _fail_text(f"{run_dir}: no such run directory")
+    if not (run_dir / results.RUN_FILE).is_file():
+        _fail_text(f"{run_dir}: not a finished run (no {results.RUN_FILE})")
+    try:
+        task = results.read_run(run_dir)["config"]["task"]
+    except (ValueError, KeyError, OSError) as exc:
+        _fail_text(f"{run_dir}: cannot read {results.RUN_FILE}: {exc}")
+    if task != "robot":
+        _fail_text(f"{run_dir}: not a robot run (task {task!r}); ferl animate shows the robot task only")
+    area, corner = _animate_start(case, start, goal)
+    if out.suffix.lower() not in (".gif", ".mp4"):
+        _fail_text(f"--out must end in .gif or .mp4, got {str(out)!r}")
+    try:
+        stored = load_run(run_dir)
+        env = gym.make("ferl/VisualNavigation-v0", render_mode="rgb_array", **stored.config.env_kwargs)
+    except (ValueError, OSError, KeyError) as exc:
+        _fail_text(f"{run_dir}: cannot load the run: {exc}")
+    approximator = stored.approximator
+    # The end-of-learning softmax policy, as for Figure 8 (see ferl.analysis.robot_trajectories).
+    tau = stored.config.tau0 / (1.0 + stored.config.tauk * stored.summary["episodes_done"])
+    rng = np.random.default_rng(seed)
+
+    def policy(obs):
+        return int(softmax_sample(approximator.values(obs), tau, rng))
+
+    try:
+        if area is None and corner is None:
+            outcome = record_episode(env, policy, out, seed=seed, max_steps=max_steps)
+        else:
+            options = {}
+            if area is not None:
+                x, y = start_area_centre(env.unwrapped.world, area)
+                options["pose"] = (x, y, FACING_WALL[area])
+            if corner is not None:
+                options["goal"] = corner
+            outcome = _record_from(env, policy, out, options, seed, max_steps)
+    except (ValueError, ImportError, OSError) as exc:
+        _fail_text(exc)
+    finally:
+        env.close()
+    where = f"the centre of start area {area}, facing the wall" if area else "a random start"
+    goal_name = CORNERS[int(env.unwrapped.goal)]
+    steps = outcome["steps"]
+    result = (
+        f"reached in {steps} steps" if outcome["terminated"] else f"not reached (stopped after {steps} steps)"
+    )
+    _say(f"animation written: {outcome['path']}")
+    _say(f"episode from {where} to goal {goal_name}: {result}")
 
 
 def main():

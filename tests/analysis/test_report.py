@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from ferl.analysis import gridworld_figures as gf
+from ferl.analysis import figure4, figure5, figure6, report_parts
+from ferl.analysis import figure7 as rf
 from ferl.analysis import paper_values as pv
-from ferl.analysis import robot_figures as rf
 from ferl.analysis.report import Run, differences_section, load_runs, write_report
 from ferl.envs.digit_floor import EAST, NORTH, SOUTH, STEPS_TO_GOAL, WEST, build_floor_tables
 from ferl.experiments import results
@@ -120,7 +120,7 @@ def test_success_table_equals_run_json(sweep):
         k, n = direct.get(key, (0, 0))
         direct[key] = (k + bool(summary["success"]), n + 1)
     runs, _ = load_runs(out)
-    assert gf.success_rates(runs) == direct
+    assert figure4.success_rates(runs) == direct
     md = files["markdown"].read_text()
     for tau0, tauk in GRID_SCHEDULES:
         row = next(line for line in md.splitlines() if line.startswith(f"| {tau0:g} | {tauk:g} | "))
@@ -149,16 +149,16 @@ PAPER_ACTION_TYPES = {
 def test_action_types_match_the_paper():
     for digit, types in PAPER_ACTION_TYPES.items():
         for action, kind in types.items():
-            assert gf.action_type(digit, action) == kind, (digit, action)
+            assert figure5.action_type(digit, action) == kind, (digit, action)
 
 
 def test_optimal_q_values():
     gamma = 0.96
-    assert gf.optimal_q(1, "optimal", gamma) == pytest.approx(gamma**7)  # 8 steps from state 1
-    assert gf.optimal_q(1, "wall", gamma) == pytest.approx(gamma**8)
-    assert gf.optimal_q(2, "away", gamma) == pytest.approx(gamma**8)  # back to 1
-    assert gf.optimal_q(4, "optimal", gamma) == pytest.approx(1.0)
-    assert gf.optimal_q(8, "negative", gamma) == -0.01
+    assert figure5.optimal_q(1, "optimal", gamma) == pytest.approx(gamma**7)  # 8 steps from state 1
+    assert figure5.optimal_q(1, "wall", gamma) == pytest.approx(gamma**8)
+    assert figure5.optimal_q(2, "away", gamma) == pytest.approx(gamma**8)  # back to 1
+    assert figure5.optimal_q(4, "optimal", gamma) == pytest.approx(1.0)
+    assert figure5.optimal_q(8, "negative", gamma) == -0.01
     # The paper's formulas agree with value iteration on the floor's own tables.
     nxt, rew, term = build_floor_tables()
     v = np.zeros(9)
@@ -169,8 +169,11 @@ def test_optimal_q_values():
     for digit in pv.PATH.value:
         assert v[digit - 1] == pytest.approx(gamma ** (STEPS_TO_GOAL[digit] - 1))
         for action in range(4):
-            kind = gf.action_type(digit, action)
-            assert gf.optimal_q(digit, kind, gamma) == pytest.approx(q[digit - 1, action]), (digit, action)
+            kind = figure5.action_type(digit, action)
+            assert figure5.optimal_q(digit, kind, gamma) == pytest.approx(q[digit - 1, action]), (
+                digit,
+                action,
+            )
 
 
 def test_welch_equals_scipy(sweep):
@@ -217,7 +220,7 @@ class FakeRun:
 
 def test_block_matrix():
     a, b = np.arange(300.0), np.arange(250.0) * 2
-    mat = gf.block_matrix([FakeRun(a), FakeRun(b)], "reward", block=100)
+    mat = report_parts.block_matrix([FakeRun(a), FakeRun(b)], "reward", block=100)
     assert mat.shape == (2, 3)
     np.testing.assert_allclose(mat[0], [a[:100].mean(), a[100:200].mean(), a[200:].mean()])
     np.testing.assert_allclose(mat[1, :2], [b[:100].mean(), b[100:200].mean()])
@@ -231,11 +234,11 @@ def test_hidden_statistics():
     h = np.zeros((20, 8 * per))
     for i in range(8):
         h[:3, i * per : (i + 1) * per] = rng.uniform(0.2 * i / 8, 0.2 * i / 8 + 0.1, (3, per))
-    assert gf.silent_nodes(h) == 17
-    between, within, index = gf.separation(h)
+    assert figure6.silent_nodes(h) == 17
+    between, within, index = figure6.separation(h)
     assert index == pytest.approx(between / within) and between > 0 and within > 0
     same = np.tile(h[:, :per], (1, 8))  # every state the same: no separation between states
-    assert gf.separation(same)[0] == pytest.approx(0.0)
+    assert figure6.separation(same)[0] == pytest.approx(0.0)
 
 
 def test_empty_or_unfinished_dir_raises(tmp_path):
@@ -247,7 +250,7 @@ def test_empty_or_unfinished_dir_raises(tmp_path):
         write_report(tmp_path)
 
 
-def test_robot_only_report_skips_gridworld_figures(tmp_path):
+def test_robot_only_report_skips_digit_floor_figures(tmp_path):
     write_robot_sweep(tmp_path)
     files = write_report(tmp_path)
     assert "figure7" in files and "figure4" not in files and "figure5" not in files

@@ -224,6 +224,49 @@ ROBOT_FAILED_RUNS = PaperValue(
 )
 
 
+# --- Figures 8 and 9 (section 3.2) ---------------------------------------------------------------------
+FIG8_GOALS = PaperValue(
+    2,
+    "3.2",
+    "Figure 8 shows typical trajectories learned by FERL (left panel) and scaled FERL (right panel) for "
+    "navigating to the northeast (NE) goal and the southwest (SW) goal in the experiment with two goals, "
+    "starting from the center of the south starting area and the north starting area, respectively, and "
+    "facing the outer wall.",
+)
+FERL_NE_ACTIONS = PaperValue(
+    ("curve right", "rotate left"),
+    "3.2",
+    "FERL learned a policy which selected separate combinations of actions for navigation to different goal "
+    "areas. In the example shown in the left panel in Figure 8, the robot only executed the curve right and "
+    "the rotate left actions to reach the NE goal, after the initial part of the trajectory.",
+)
+SCALED_FERL_SIMILAR_ACTIONS = PaperValue(
+    "similar actions in corresponding positions",
+    "3.2",
+    "Scaled FERL learned a policy which selected similar actions in corresponding positions along the "
+    "trajectories to different goals, as shown in the right panel in Figure 8.",
+)
+FERL_ROBOT_CODING_NODES = PaperValue(
+    {"rotate left": 6, "curve left": 7},
+    "3.2",
+    "Each action corresponded to the activation of one or few hidden nodes, e.g., hidden node 6 coded "
+    "action 5 (rotate left) and hidden node 7 coded action 4 (curve left).",
+)
+SCALED_FERL_ROBOT_DIFFERENTIATION = PaperValue(
+    "clear differentiation between states",
+    "3.2",
+    "In contrast to FERL, there was clear differentiation in the hidden activation patterns for different "
+    "states (right panels in Figure 9).",
+)
+NO_SILENT_NODES = PaperValue(
+    0,
+    "4",
+    "FERL learned a very sparse action-coding with little separation between different states "
+    "corresponding to the same action. In contrast, scaled FERL learned a much richer neural encoding with "
+    "no silent hidden nodes and clear separation between different states corresponding to the same action.",
+)
+
+
 # --- Judging a ferl value against a paper value ------------------------------------------------------------
 MATCHES = "matches"
 

@@ -1,7 +1,7 @@
-"""The reproduction report: the finished runs of a sweep against the paper's Figures 4-7 and numbers.
+"""The reproduction report: the finished runs of a sweep against the paper's Figures 4-9 and numbers.
 
 ``write_report(OUT)`` reads every finished run ``OUT/runs/<name>/`` (those with ``run.json``; dot-directories
-and unfinished runs are ignored) and writes ``OUT/report/``: ``figure4.png`` .. ``figure7.png``, and
+and unfinished runs are ignored) and writes ``OUT/report/``: ``figure4.png`` .. ``figure9.png``, and
 ``report.md`` and ``report.html`` with the same sections. It works on any subset of methods, schedules and
 runs; a figure whose inputs are absent is replaced by a line saying why. Every comparison with the paper
 (:mod:`ferl.analysis.paper_values`) carries a verdict computed from the numbers.
@@ -19,9 +19,9 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from ferl.analysis import gridworld_figures as grid
+from ferl.analysis import figure4, figure5, figure6, figure7, figure8, figure9
 from ferl.analysis import paper_values as pv
-from ferl.analysis import robot_figures as robot
+from ferl.analysis.report_parts import n_goals, section
 from ferl.experiments import results
 
 REPORT_DIR = "report"
@@ -102,9 +102,7 @@ def overview_section(runs, problems):
     rows = []
     for (task, method), n in sorted(counts.items()):
         members = [r for r in runs if (r.task, r.method) == (task, method)]
-        settings = (
-            {r.schedule for r in members} if task == "gridworld" else {robot.n_goals(r) for r in members}
-        )
+        settings = {r.schedule for r in members} if task == "gridworld" else {n_goals(r) for r in members}
         eps = sorted({r.n_episodes for r in members})
         rows.append(
             [
@@ -131,17 +129,19 @@ def overview_section(runs, problems):
         f"The paper has {pv.GRID_RUNS.value} gridworld runs per method and schedule (3 x 9 schedules) "
         f"and {pv.ROBOT_RUNS.value} robot runs per method and goal setting."
     )
-    return grid.section("Runs in this report", text, tables=[table])
+    return section("Runs in this report", text, tables=[table])
 
 
 def build_sections(runs, figure_dir=None):
     """The report's sections; PNGs go into ``figure_dir`` (``None``: numbers only, no figures)."""
     return [
-        grid.figure4_section(runs, figure_dir),
-        grid.success_section(runs),
-        grid.figure5_section(runs, figure_dir),
-        grid.figure6_section(runs, figure_dir),
-        robot.figure7_section(runs, figure_dir),
+        figure4.figure4_section(runs, figure_dir),
+        figure4.success_section(runs),
+        figure5.figure5_section(runs, figure_dir),
+        figure6.figure6_section(runs, figure_dir),
+        figure7.figure7_section(runs, figure_dir),
+        figure8.figure8_section(runs, figure_dir),
+        figure9.figure9_section(runs, figure_dir),
     ]
 
 
@@ -170,7 +170,7 @@ def differences_section(runs, sections=None):
         "headers": ["figure", "quantity", "paper", "ferl", "verdict", "§"],
         "rows": rows,
     }
-    return grid.section("Where ferl differs from the paper", text, tables=[table] if rows else [])
+    return section("Where ferl differs from the paper", text, tables=[table] if rows else [])
 
 
 def paper_values_section():
@@ -193,7 +193,7 @@ def paper_values_section():
         "headers": ["name", "value", "§", "sentence"],
         "rows": rows,
     }
-    return grid.section("The paper's numbers used here", tables=[table])
+    return section("The paper's numbers used here", tables=[table])
 
 
 # --- rendering ---------------------------------------------------------------------------------------------
@@ -268,7 +268,7 @@ def to_html(sections, title=TITLE):
 def write_report(out_dir) -> dict[str, Path]:
     """Write ``OUT/report/`` from the finished runs of ``out_dir``; return the files written by name.
 
-    Names: ``markdown``, ``html`` and ``figure4`` .. ``figure7`` for the figures that could be drawn.
+    Names: ``markdown``, ``html`` and ``figure4`` .. ``figure9`` for the figures that could be drawn.
     Raises ``ValueError`` when ``out_dir`` holds no finished run.
     """
     out_dir = Path(out_dir)

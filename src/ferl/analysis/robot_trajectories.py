@@ -3,8 +3,14 @@
 The paper shows, for the two-goal experiment, the path to the NE goal from the centre of the south
 starting area and the path to the SW goal from the centre of the north starting area, each starting
 facing the outer wall. :func:`evaluation_cases` gives those (and whichever of them the goal set allows),
-:func:`greedy_trajectory` drives the robot with the greedy policy argmax_a Q(s, a) and records the pose,
-the action and the hidden activations at every step.
+:func:`policy_trajectory` drives the robot with the learned policy and records the pose, the action and
+the hidden activations at every step.
+
+The policy is the softmax of eq. 13 at the temperature the run ended with (``tau`` > 0; ``tau = 0`` is the
+pure greedy policy argmax_a Q). This is how the robot behaved at the end of learning. The pure greedy
+policy is a poor stand-in for it: where the learned values of two turning actions are nearly tied (they
+often are, ~0.1 apart by 1e-3 far from the goal), argmax alternates rotate-left / rotate-right forever,
+while the end-of-learning softmax (tau ~ 0.005-0.01) breaks the tie and drives on.
 """
 
 from __future__ import annotations
@@ -13,10 +19,13 @@ import math
 
 import numpy as np
 
+from ferl.agents.sarsa import softmax_sample
 from ferl.envs.robot_world import CORNERS, START_AREAS
 
 #: (start area, goal corner, heading facing the outer wall) of Figure 8.
 FIGURE8_CASES = (("S", "NE", -math.pi / 2), ("N", "SW", math.pi / 2))
+#: Heading that faces the outer wall from each starting area.
+FACING_WALL = {"S": -math.pi / 2, "N": math.pi / 2, "E": 0.0, "W": -math.pi}
 
 
 def start_area_centre(world, area):
@@ -36,18 +45,21 @@ def evaluation_cases(world):
     return cases
 
 
-def greedy_trajectory(approximator, env, pose, goal, *, seed=None, max_steps=2000):
-    """Run the greedy policy from ``pose`` to ``goal``; returns per-step arrays.
+def policy_trajectory(approximator, env, pose, goal, *, tau=0.0, seed=None, max_steps=2000):
+    """Run the learned policy (softmax at ``tau``; greedy at 0) from ``pose`` to ``goal``.
 
-    Keys: ``x``, ``y``, ``heading`` (the pose before each step, then the final pose as the last row),
-    ``action`` (-1 on the final row), ``hidden`` (steps + 1, K), and ``reached`` (bool scalar).
+    Returns per-step arrays ``x``, ``y``, ``heading`` (the pose before each step, then the final pose as the
+    last row), ``action`` (-1 on the final row), ``hidden`` (steps + 1, K), and ``reached`` (bool).
+    ``seed`` seeds both the environment (wheel noise) and the action draws.
     """
     base = env.unwrapped
+    rng = np.random.default_rng(seed)
     obs, _ = base.reset(seed=seed, options={"pose": pose, "goal": goal})
     xs, ys, hs, actions, hidden = [], [], [], [], []
     reached = False
     for _ in range(max_steps):
-        action = int(np.argmax(approximator.values(obs)))
+        q = approximator.values(obs)
+        action = int(np.argmax(q)) if tau <= 0.0 else int(softmax_sample(q, tau, rng))
         xs.append(base.pose[0])
         ys.append(base.pose[1])
         hs.append(base.pose[2])
@@ -72,33 +84,30 @@ def greedy_trajectory(approximator, env, pose, goal, *, seed=None, max_steps=200
     }
 
 
-#: Heading that faces the outer wall from each starting area.
-FACING_WALL = {"S": -math.pi / 2, "N": math.pi / 2, "E": 0.0, "W": -math.pi}
-
-
-def greedy_success(approximator, env, *, seed=0, max_steps=2000):
-    """Share of (starting area, goal) pairs that the greedy policy solves from the area's centre, facing
-    the outer wall, within ``max_steps``: the paper counts a run as failed when the robot cannot reach the
-    goal "for at least one starting area and one goal area" (section 3.2)."""
+def policy_success(approximator, env, *, tau=0.0, seed=0, max_steps=2000):
+    """Share of (starting area, goal) pairs the learned policy solves from the area's centre, facing the
+    outer wall, within ``max_steps``: the paper counts a run as failed when the robot cannot reach the goal
+    "for at least one starting area and one goal area" (section 3.2)."""
     world = env.unwrapped.world
     solved = []
     for area in START_AREAS:
         x, y = start_area_centre(world, area)
         for goal in world.goal_set:
-            traj = greedy_trajectory(
-                approximator, env, (x, y, FACING_WALL[area]), CORNERS[goal], seed=seed, max_steps=max_steps
+            pose = (x, y, FACING_WALL[area])
+            traj = policy_trajectory(
+                approximator, env, pose, CORNERS[goal], tau=tau, seed=seed, max_steps=max_steps
             )
             solved.append(traj["reached"])
     return float(np.mean(solved))
 
 
-def trajectory_table(approximator, env, *, seed=0, max_steps=2000):
+def trajectory_table(approximator, env, *, tau=0.0, seed=0, max_steps=2000):
     """All evaluation cases of :func:`evaluation_cases` as one flat table (dict of equal-length arrays)."""
     columns: dict[str, list] = {"case": [], "step": [], "x": [], "y": [], "heading": [], "action": []}
     hidden_cols: list[list] = [[] for _ in range(approximator.n_hidden)]
     reached = {}
     for name, pose, goal in evaluation_cases(env.unwrapped.world):
-        traj = greedy_trajectory(approximator, env, pose, goal, seed=seed, max_steps=max_steps)
+        traj = policy_trajectory(approximator, env, pose, goal, tau=tau, seed=seed, max_steps=max_steps)
         n = traj["x"].size
         columns["case"].extend([name] * n)
         columns["step"].extend(range(n))

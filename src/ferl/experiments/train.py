@@ -15,7 +15,7 @@ from ferl.agents.sarsa import DivergedError, SarsaLambda
 from ferl.analysis.curves import plot_learning_curve
 from ferl.analysis.digit_floor import evaluate_greedy
 from ferl.analysis.robot_outcome import failed_pairs
-from ferl.analysis.robot_trajectories import greedy_success, trajectory_table
+from ferl.analysis.robot_trajectories import policy_success, trajectory_table
 from ferl.approximators.free_energy import FreeEnergyQ
 from ferl.approximators.neural_net import NeuralNetQ
 from ferl.engine import run as run_engine
@@ -125,11 +125,13 @@ def train(config: RunConfig, out_dir=None, *, on_progress=None, chunk=500):
         extra["failed_pairs"] = failed_pairs(records) if diverged_at is None else ["diverged"]
         extra["success"] = not extra["failed_pairs"]
     if config.task == "robot" and diverged_at is None:
-        trajectories, reached = trajectory_table(agent.approximator, env)
+        tau = agent.temperature()  # the end-of-learning policy (see ferl.analysis.robot_trajectories)
+        trajectories, reached = trajectory_table(agent.approximator, env, tau=tau)
+        extra["evaluation_tau"] = tau
         extra["evaluation"] = reached
-        extra["greedy_success_fraction"] = greedy_success(agent.approximator, env)
+        extra["policy_success_fraction"] = policy_success(agent.approximator, env, tau=tau)
     elif config.task == "robot":
-        extra["greedy_success_fraction"] = 0.0
+        extra["policy_success_fraction"] = 0.0
     summary = summarize(config, records, extra)
     if directory is not None:
         save_run(directory, config, records, summary, agent.approximator, trajectories)

@@ -1,7 +1,8 @@
 """Figure 7 of the robot navigation task and its table: final steps, Welch t-tests, failed runs (section 3.2).
 
-Runs are grouped by method and goal setting (``config.env_kwargs["n_goals"]``, 4 when absent). The final
-performance of a run is its mean steps to goal over its last 100 episodes.
+Runs are grouped by method and goal setting (``config.env_kwargs["n_goals"]``, 4 when absent:
+:func:`ferl.analysis.report_parts.n_goals`). The final performance of a run is its mean steps to goal over
+its last 100 episodes.
 
 Failed run: the paper's criterion, "failed to learn to navigate to the goal for at least one starting area
 and one goal area", as ``ferl.analysis.robot_outcome`` reads it off the final learning episodes and records it
@@ -23,7 +24,7 @@ from matplotlib.figure import Figure
 from scipy import stats
 
 from ferl.analysis import paper_values as pv
-from ferl.analysis.gridworld_figures import (
+from ferl.analysis.report_parts import (
     DPI,
     STYLE,
     block_matrix,
@@ -31,20 +32,15 @@ from ferl.analysis.gridworld_figures import (
     comparison_table,
     episode_axis,
     group,
+    n_goals,
+    ordered_methods,
+    robot_runs,
     section,
 )
 
 METHOD_COLORS = {"scaled-ferl": "tab:red", "ferl": "tab:blue", "nnrl": "tab:green"}
 FAIL_FACTOR = 3.0
 FINAL_EPISODES = 100
-
-
-def robot_runs(runs):
-    return [r for r in runs if r.task == "robot"]
-
-
-def n_goals(run):
-    return int(run.config.get("env_kwargs", {}).get("n_goals", 4))
 
 
 def final_steps(run, last=FINAL_EPISODES):
@@ -73,11 +69,6 @@ def run_failed(run, final, limit):
     if "failed_pairs" in run.summary:
         return bool(run.summary["failed_pairs"])
     return bool(final > limit)
-
-
-def _methods(groups):
-    present = {m for m, _ in groups}
-    return [m for m in pv.METHODS if m in present] + sorted(present - set(pv.METHODS))
 
 
 LOG_TICKS = (10, 20, 50, 100, 200, 500, 1000, 2000)
@@ -115,7 +106,7 @@ def _curves(ax, groups, g, methods, block):
 
 def plot_figure7(groups, finals, path, block=100):
     goals = sorted({g for _, g in groups})
-    methods = _methods(groups)
+    methods = ordered_methods(m for m, _ in groups)
     with matplotlib.rc_context(STYLE):
         fig = Figure(figsize=(14, 7.5), layout="constrained")
         left, right = fig.subfigures(1, 2, width_ratios=(2.1, 1))

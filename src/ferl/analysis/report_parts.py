@@ -1,0 +1,105 @@
+"""The pieces every figure module of the report shares: sections, tables, run selection, plot style.
+
+Every figure builder takes the finished runs (objects with ``task``, ``method``, ``schedule``, ``seed``,
+``name``, ``summary``, ``config``, ``path``, ``n_episodes``, ``column(name)`` and ``load()``:
+:class:`ferl.analysis.report.Run`) and a folder for the PNG (``None``: numbers only), and returns a section
+dict made by :func:`section`: ``title``, ``text``, ``figure``, ``tables``, ``skipped``. Tables are dicts
+``caption``, ``headers``, ``rows``; comparison tables (:func:`comparison_table`) carry ``comparison`` and
+rows of :data:`COMPARISON_HEADERS`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+
+import matplotlib
+import matplotlib.ticker
+import numpy as np
+
+from ferl.analysis import paper_values as pv
+from ferl.analysis.curves import block_means
+
+DPI = 110
+STYLE = {"font.size": 11, "axes.titlesize": 12, "axes.labelsize": 11, "legend.fontsize": 9}
+COMPARISON_HEADERS = ["quantity", "paper", "ferl", "verdict", "paper §"]
+
+
+# --- sections and tables ------------------------------------------------------------------------------------
+def section(title, text=(), figure=None, tables=(), skipped=None):
+    return {"title": title, "text": list(text), "figure": figure, "tables": list(tables), "skipped": skipped}
+
+
+def comparison(quantity, paper, ours, verdict, section):
+    return [quantity, paper, ours, verdict, section]
+
+
+def comparison_table(caption, rows):
+    return {"caption": caption, "headers": COMPARISON_HEADERS, "rows": rows, "comparison": True}
+
+
+def pct(x):
+    return "—" if x is None or not math.isfinite(x) else f"{100 * x:.0f}%"
+
+
+# --- methods ------------------------------------------------------------------------------------------------
+def ordered_methods(present):
+    """The methods in ``present`` in the paper's order (scaled FERL, FERL, NNRL), unknown ones after."""
+    present = set(present)
+    return [m for m in pv.METHODS if m in present] + sorted(present - set(pv.METHODS))
+
+
+def label(method):
+    """The paper's name of a method ('scaled FERL', 'FERL', 'NNRL')."""
+    return pv.METHOD_LABELS.get(method, method)
+
+
+# --- runs ---------------------------------------------------------------------------------------------------
+def grid_runs(runs):
+    return [r for r in runs if r.task == "gridworld"]
+
+
+def robot_runs(runs):
+    return [r for r in runs if r.task == "robot"]
+
+
+def n_goals(run):
+    """A robot run's goal setting: ``config.env_kwargs["n_goals"]``, 4 when absent."""
+    return int(run.config.get("env_kwargs", {}).get("n_goals", 4))
+
+
+def group(runs, key):
+    """Runs grouped by ``key(run)``, keys sorted, runs in each group sorted by seed then name."""
+    out = defaultdict(list)
+    for run in runs:
+        out[key(run)].append(run)
+    return {k: sorted(out[k], key=lambda r: (r.seed, r.name)) for k in sorted(out, key=str)}
+
+
+def block_matrix(runs, column, block=100):
+    """(n_runs, n_blocks) means of ``column`` over consecutive ``block`` episodes, one row per run.
+
+    A run shorter than the longest (one that diverged and stopped) is padded with NaN, so each block's mean
+    is over the runs that reached it.
+    """
+    curves = [block_means(run.column(column), block) for run in runs]
+    n = max((c.size for c in curves), default=0)
+    out = np.full((len(curves), n), np.nan)
+    for i, curve in enumerate(curves):
+        out[i, : curve.size] = curve
+    return out
+
+
+def lengths(runs):
+    """The distinct episode counts of ``runs``, as '400, 3,000'."""
+    counts = sorted({r.n_episodes for r in runs})
+    return ", ".join(f"{c:,}" for c in counts)
+
+
+# --- plotting -----------------------------------------------------------------------------------------------
+def episode_axis(ax):
+    """At most 6 ticks on the episode axis, thousands written as 10k."""
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(6, integer=True))
+    ax.xaxis.set_major_formatter(
+        matplotlib.ticker.FuncFormatter(lambda x, _: f"{x / 1000:g}k" if abs(x) >= 1000 else f"{x:g}")
+    )
