@@ -162,7 +162,12 @@ def differences_section(runs, sections=None):
                     rows.append(
                         [sec["title"].split(":")[0], quantity.strip(" …"), paper, ours, verdict, where]
                     )
-    text = ["Every comparison above whose verdict is not 'matches'."]
+    text = [
+        "Every comparison above whose verdict is not 'matches'. Nothing was tuned toward the paper: the "
+        "likely causes are tested by sensitivity sweeps instead (for plain FERL on the digit floor: "
+        "`ferl sweep src/ferl/presets/gridworld-sensitivity.toml`, which varies the step size, the bias "
+        "initialisation and the images per state; results and reading in docs/sensitivity.md)."
+    ]
     if not rows:
         text.append("None: every compared value matches the paper.")
     table = {
