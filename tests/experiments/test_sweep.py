@@ -525,3 +525,15 @@ def test_progress_display_is_one_bar_for_the_sweep(tmp_path):
     assert outcome.done == 2
     text = buffer.getvalue()
     assert "2/2" in text and "diverged 0" in text and "failed 0" in text
+
+
+def test_robot_runs_keep_their_trajectories(tmp_path):
+    """A robot run written by the sweep driver has the same files as one written by `ferl train`."""
+    config = resolve_config("robot", "scaled-ferl", episodes=2, seed=0, env_kwargs={"n_goals": 1})
+    outcome = run_sweep([config], tmp_path, jobs=1, progress=False)
+    assert outcome.done == 1
+    (run_dir,) = finished_runs(tmp_path)
+    table = results.read_episodes(run_dir / results.TRAJECTORIES_FILE)
+    assert set(table["case"]) == {"N->SW"}
+    summary = results.read_run(run_dir)
+    assert summary["evaluation"]["N->SW"]["steps"] == int(np.sum(table["case"] == "N->SW")) - 1

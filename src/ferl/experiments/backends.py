@@ -26,7 +26,8 @@ class BackendUnavailable(RuntimeError):
 
 
 def execute_run(config: RunConfig) -> dict:
-    """Learn one run; ``{"ok": True, records, summary, approximator}`` or ``{"ok": False, error, traceback}``.
+    """Learn one run; ``{"ok": True, records, summary, approximator, trajectories}`` or
+    ``{"ok": False, error, traceback}``.
 
     A run that diverges is a normal result (``summary["diverged"]``); only an exception (a bug, a
     missing data file) gives ``ok: False``.
@@ -40,6 +41,7 @@ def execute_run(config: RunConfig) -> dict:
             "records": result.records,
             "summary": result.summary,
             "approximator": result.approximator,
+            "trajectories": result.trajectories,
         }
     except Exception as exc:
         return failure(exc)

@@ -162,7 +162,8 @@ def write_run(runs_dir: Path, config: RunConfig, payload: dict) -> Path:
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
-    save_run(tmp, config, payload["records"], payload["summary"], payload["approximator"])
+    trajectories = payload.get("trajectories")
+    save_run(tmp, config, payload["records"], payload["summary"], payload["approximator"], trajectories)
     _fsync_dir(tmp)
     if (final / results.RUN_FILE).is_file():  # another sweep finished the same run meanwhile
         shutil.rmtree(tmp)

@@ -33,6 +33,7 @@ class RunResult:
     summary: dict
     approximator: object
     env: object
+    trajectories: dict | None = None  # robot task: the Figure 8 paths (ferl.analysis.robot_trajectories)
 
 
 def make_env(config: RunConfig, **extra):
@@ -135,7 +136,7 @@ def train(config: RunConfig, out_dir=None, *, on_progress=None, chunk=500):
     summary = summarize(config, records, extra)
     if directory is not None:
         save_run(directory, config, records, summary, agent.approximator, trajectories)
-    return RunResult(records, summary, agent.approximator, env)
+    return RunResult(records, summary, agent.approximator, env, trajectories)
 
 
 def save_run(directory: Path, config, records, summary, approximator, trajectories=None):
