@@ -17,12 +17,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ferl.agents import traces as tr_
 from ferl.approximators.base import ActionValueFunction, as_sparse
-from ferl.approximators.free_energy import fe_action_value, fe_state_terms, fe_value_and_hidden
-from ferl.approximators.neural_net import nn_action_value, nn_hidden
+from ferl.approximators.free_energy import fe_action_value, fe_value_and_hidden, kernel, sigmoid
+from ferl.approximators.neural_net import nn_action_value
 
 FREE_ENERGY = 0
 NEURAL_NET = 1
@@ -33,7 +32,7 @@ def temperature(tau0, tauk, episode):
     return tau0 / (1.0 + tauk * episode)
 
 
-@njit(cache=True)
+@kernel(inline="always")
 def softmax_sample(q, tau, rng):
     """Draw an action from P(a|s) proportional to exp(Q(s, a) / tau) (eq. 13) with one uniform draw.
 
@@ -58,28 +57,70 @@ def softmax_sample(q, tau, rng):
     return n - 1
 
 
-@njit(cache=True)
-def q_values(kind, W, head, b_state, b_action, b_hidden, scale, tr, idx, val, nnz, x, q):
-    """Q_t(s, a) for all actions under the learner's current (lazy) parameters; ``x`` is K scratch."""
-    beta = tr.scalars[1]
+@kernel(inline="always")
+def _combine(kind, b_hidden, p, e, pb, eb, beta, x):
+    """Pre-activations ``x = p + beta*e (+ b_hidden)`` from the row sums of ``input_sums``; returns the
+    state-bias term ``pb + beta*eb`` (0 for the neural net)."""
     if kind == FREE_ENERGY:
-        bias = fe_state_terms(W, b_state, b_hidden, idx, val, nnz, tr.E_w, tr.E_bs, beta, x)
+        for k in range(x.shape[0]):
+            x[k] = b_hidden[k] + (p[k] + beta * e[k])
+        return pb + beta * eb
+    for k in range(x.shape[0]):
+        x[k] = p[k] + beta * e[k]
+    return 0.0
+
+
+@kernel(inline="always")
+def _action_values(kind, head, b_action, scale, x, bias, h, q):
+    """Q(s, a) for all actions from the pre-activations ``x`` of s (and, for the net, ``h`` as scratch)."""
+    if kind == FREE_ENERGY:
         for a in range(q.shape[0]):
-            q[a] = fe_action_value(head, b_action, scale, x, bias, a)
+            q[a] = fe_action_value(head, b_action, scale, x, bias, a, h)
     else:
-        nn_hidden(W, idx, val, nnz, tr.E_w, beta, x)
+        for k in range(x.shape[0]):
+            h[k] = sigmoid(x[k])
         for a in range(q.shape[0]):
-            q[a] = nn_action_value(head, x, a)
+            q[a] = nn_action_value(head, h, a)
 
 
-@njit(cache=True)
+@kernel(inline="always")
+def _remember(tr, kind, b_hidden, p, e, pb, eb, idx, nnz):
+    """Store the pre-activations of state ``idx[:nnz]`` under the current parameters for the next step."""
+    info = tr.fwd_info
+    info[3] = _combine(kind, b_hidden, p, e, pb, eb, tr.scalars[1], tr.fwd)
+    info[0] = 1.0
+    info[1] = nnz
+    info[2] = idx[0] if nnz > 0 else -1
+
+
+@kernel(inline="always")
+def _is_remembered(tr, idx, nnz):
+    """A cheap check that the cached forward pass is the one of state ``idx[:nnz]``."""
+    info = tr.fwd_info
+    return info[0] == 1.0 and info[1] == nnz and info[2] == (idx[0] if nnz > 0 else -1)
+
+
+@kernel
+def q_values(kind, W, head, b_state, b_action, b_hidden, scale, tr, idx, val, nnz, work, q):
+    """Q_t(s, a) for all actions under the learner's current (lazy) parameters; ``work`` is (5, K) scratch.
+
+    Also caches the pre-activations of ``s`` in ``tr.fwd`` for a ``sarsa_step`` that starts from ``s``.
+    """
+    p = work[3]
+    e = work[4]
+    pb, eb = tr_.input_sums(W, b_state, tr, idx, val, nnz, p, e)
+    _remember(tr, kind, b_hidden, p, e, pb, eb, idx, nnz)
+    _action_values(kind, head, b_action, scale, tr.fwd, tr.fwd_info[3], work[1], q)
+
+
+@kernel
 def select_action(kind, W, head, b_state, b_action, b_hidden, scale, tr, idx, val, nnz, tau, rng, work, q):
     """Softmax action for state ``(idx, val)`` (eq. 13); used at the start of each episode."""
-    q_values(kind, W, head, b_state, b_action, b_hidden, scale, tr, idx, val, nnz, work[0], q)
+    q_values(kind, W, head, b_state, b_action, b_hidden, scale, tr, idx, val, nnz, work, q)
     return softmax_sample(q, tau, rng)
 
 
-@njit(cache=True)
+@kernel
 def sarsa_step(
     kind, W, head, b_state, b_action, b_hidden, scale, tr,
     idx, val, nnz, action, reward, terminal, nidx, nval, nnnz,
@@ -87,31 +128,65 @@ def sarsa_step(
 ):  # fmt: skip
     """Learn from one transition (s_t, a_t, r_t, s_{t+1}) and return ``(a_{t+1}, delta_t)``.
 
-    ``work`` is (3, K) float64 scratch and ``q`` (N_a,) scratch. When ``terminal`` the next state is not
+    ``work`` is (5, K) float64 scratch and ``q`` (N_a,) scratch. When ``terminal`` the next state is not
     read and a_{t+1} = -1. A non-finite delta (or non-finite Q) returns at once with a_{t+1} = -1 and no
-    update, so the caller stops a diverged run at the first step whose TD error is not finite (the update
-    before it may already have overflowed some parameters).
+    parameter update, so the caller stops a diverged run at the first step whose TD error is not finite (the
+    update before it may already have overflowed some parameters). The traces may already hold this step's
+    gradient then; it leaves W + beta*E_hat unchanged and the caller's end-of-episode fold discards it.
+
+    One pass over the active rows of s_{t+1} serves two steps: it gives the pre-activations under theta_t
+    (for Q_t(s_{t+1}, .)) and, after the update, under theta_{t+1}, which the next call (whose s_t is this
+    s_{t+1}) reads from ``tr.fwd`` instead of a second pass. So a call must follow the ``select_action`` or
+    ``sarsa_step`` that saw its s_t, with no parameter change in between (as in an episode loop); otherwise
+    it recomputes the pass (a cheap check on ``nnz`` and the first index catches a different state).
     """
     x = work[0]
     h = work[1]
     row_grad = work[2]
-    beta = tr.scalars[1]
+    p = work[3]
+    e = work[4]
+    if not _is_remembered(tr, idx, nnz):
+        pb, eb = tr_.input_sums(W, b_state, tr, idx, val, nnz, p, e)
+        _remember(tr, kind, b_hidden, p, e, pb, eb, idx, nnz)
     # Q_t(s_t, a_t) and the gradient factors of eq. 10 / 15 under the current parameters.
     if kind == FREE_ENERGY:
-        bias = fe_state_terms(W, b_state, b_hidden, idx, val, nnz, tr.E_w, tr.E_bs, beta, x)
-        q_sa = fe_value_and_hidden(head, b_action, scale, x, bias, action, h)
+        q_sa = fe_value_and_hidden(head, b_action, scale, tr.fwd, tr.fwd_info[3], action, h)
         for k in range(h.shape[0]):
             row_grad[k] = h[k] / scale
     else:
-        nn_hidden(W, idx, val, nnz, tr.E_w, beta, h)
+        for k in range(h.shape[0]):
+            h[k] = sigmoid(tr.fwd[k])
         q_sa = nn_action_value(head, h, action)
         for k in range(h.shape[0]):
             row_grad[k] = h[k] * (1.0 - h[k]) * head[k, action]
+    if not math.isfinite(q_sa):
+        return -1, math.nan
+    # e_t = gamma*lambda*e_{t-1} + grad Q_t(s_t, a_t)  (eq. 3 / 9). Done before Q_t(s_{t+1}, .) is computed:
+    # it changes how the lazy layer is stored, not theta_t = W + beta*E_hat, and the pass over s_{t+1}
+    # below must see the new E_hat to serve theta_{t+1} too.
+    if gamma * lam == 0.0:  # Sarsa(0): the old trace vanishes; fold it away instead of letting c reach 0
+        tr_.fold(W, b_state, tr, True)
+    else:
+        tr_.decay(tr, gamma * lam)
+    if kind == FREE_ENERGY:
+        tr_.add_input_gradient(W, b_state, tr, idx, val, nnz, row_grad, 1.0 / scale, x)
+        for k in range(h.shape[0]):
+            tr.E_head[action, k] += h[k] / scale
+            tr.E_bh[k] += h[k] / scale
+        tr.E_ba[action] += 1.0 / scale
+    else:
+        tr_.add_input_gradient(W, b_state, tr, idx, val, nnz, row_grad, 0.0, x)
+        for k in range(h.shape[0]):
+            tr.E_head[k, action] += h[k]
     # a_{t+1} from the softmax policy, and the TD error (eq. 2 / 8).
     next_action = -1
     q_next = 0.0
+    pb = 0.0
+    eb = 0.0
     if not terminal:
-        q_values(kind, W, head, b_state, b_action, b_hidden, scale, tr, nidx, nval, nnnz, x, q)
+        pb, eb = tr_.input_sums(W, b_state, tr, nidx, nval, nnnz, p, e)
+        bias = _combine(kind, b_hidden, p, e, pb, eb, tr.scalars[1], x)
+        _action_values(kind, head, b_action, scale, x, bias, h, q)
         next_action = softmax_sample(q, tau, rng)
         if next_action < 0:
             return -1, math.nan
@@ -119,23 +194,12 @@ def sarsa_step(
     delta = reward + gamma * q_next - q_sa
     if not math.isfinite(delta):
         return -1, delta
-    # e_t = gamma*lambda*e_{t-1} + grad Q_t(s_t, a_t)  (eq. 3 / 9).
-    if gamma * lam == 0.0:  # Sarsa(0): the old trace vanishes; fold it away instead of letting c reach 0
-        tr_.fold(W, b_state, tr, True)
-    else:
-        tr_.decay(tr, gamma * lam)
-    if kind == FREE_ENERGY:
-        tr_.add_input_gradient(W, b_state, tr, idx, val, nnz, row_grad, 1.0 / scale)
-        for k in range(h.shape[0]):
-            tr.E_head[action, k] += h[k] / scale
-            tr.E_bh[k] += h[k] / scale
-        tr.E_ba[action] += 1.0 / scale
-    else:
-        tr_.add_input_gradient(W, b_state, tr, idx, val, nnz, row_grad, 0.0)
-        for k in range(h.shape[0]):
-            tr.E_head[k, action] += h[k]
     # theta_{t+1} = theta_t + alpha * delta_t * e_t  (eq. 1 / 7).
     tr_.apply_update(head, b_action, b_hidden, tr, alpha * delta)
+    if terminal:
+        tr.fwd_info[0] = 0.0
+    else:  # the pre-activations of s_{t+1} under theta_{t+1}: same row sums, new beta and b_hidden
+        _remember(tr, kind, b_hidden, p, e, pb, eb, nidx, nnnz)
     if tr.scalars[0] < tr_.FOLD_BELOW:
         tr_.fold(W, b_state, tr, False)
     return next_action, delta
@@ -200,7 +264,9 @@ class SarsaLambda:
         self.episodes_done = 0
         self.traces = tr_.make_traces(approximator.params)
         k = approximator.n_hidden
-        self._work = np.zeros((3, k))
+        # float64 scratch even for float32 parameters: the sums, exponentials and TD error accumulate in
+        # float64 and are rounded only when stored into the parameters and traces
+        self._work = np.zeros((5, k))
         self._q = np.zeros(approximator.n_actions)
 
     def temperature(self, episode=None):

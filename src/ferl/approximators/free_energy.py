@@ -19,12 +19,27 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from ferl.approximators.base import ActionValueFunction, as_sparse
 
 
-@njit(cache=True, inline="always")
+def kernel(fn=None, *, inline="never"):
+    """Compile a learning kernel: ``njit(cache=True)`` with Numba's reference counting off (``_nrt=False``).
+
+    The kernels only read and write arrays that their callers allocate. With Numba's runtime on, every array
+    argument (each field of a ``Traces`` tuple too) is increfed and decrefed with an atomic instruction at
+    each call and view that the refcount pruning cannot prove redundant: over a hundred per learning step,
+    a fifth of its time. Off, a kernel cannot allocate an array (Numba refuses to compile one that does).
+    Use as ``@kernel`` or ``@kernel(inline="always")``.
+    """
+    compile_ = njit(cache=True, inline=inline, _nrt=False)
+    return compile_ if fn is None else compile_(fn)
+
+
+@kernel(inline="always")
 def softplus(z):
     """log(1 + e^z), stable for large |z|."""
     if z > 0.0:
@@ -32,16 +47,61 @@ def softplus(z):
     return math.log1p(math.exp(z))
 
 
-@njit(cache=True, inline="always")
+@intrinsic
+def _float64_from_bits(typingctx, bits):
+    """The float64 whose IEEE-754 bit pattern is the int64 ``bits``."""
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+
+    return types.float64(types.int64), codegen
+
+
+_LN2_HI = 6.93147180369123816490e-01  # ln 2 split so that n * _LN2_HI is exact (fdlibm's constants)
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e00
+_EXP_TAYLOR = tuple(1.0 / math.factorial(k) for k in range(14))
+
+
+@kernel(inline="always")
+def exp_neg(t):
+    """e^-t for t >= 0 within 1 ulp (NaN stays NaN), in plain arithmetic so that loops over it vectorize.
+
+    A libm ``exp`` is a call, which keeps a loop scalar, and the action values need about a hundred
+    exponentials per learning step. Cody-Waite reduction e^-t = 2^-n e^r with |r| <= ln(2)/2, a degree-13
+    Taylor polynomial for e^r (truncation error < 4e-18) and the exponent bits of 2^-n; t is capped at 708,
+    where e^-t is already below 1e-307.
+    """
+    t = min(float(t), 708.0)  # float64 whatever the argument's type
+    n = math.floor(t * _INV_LN2 + 0.5)
+    r = (n * _LN2_HI - t) + n * _LN2_LO
+    c = _EXP_TAYLOR
+    p = c[13]
+    p = p * r + c[12]
+    p = p * r + c[11]
+    p = p * r + c[10]
+    p = p * r + c[9]
+    p = p * r + c[8]
+    p = p * r + c[7]
+    p = p * r + c[6]
+    p = p * r + c[5]
+    p = p * r + c[4]
+    p = p * r + c[3]
+    p = p * r + c[2]
+    p = p * r + c[1]
+    p = p * r + c[0]
+    n_int = int(n) if n == n else 0  # n is NaN only when t is, and then p is NaN already
+    return p * _float64_from_bits(np.int64(1023 - n_int) << 52)
+
+
+@kernel(inline="always")
 def sigmoid(z):
-    """Eq. 6, stable for large |z|."""
-    if z >= 0.0:
-        return 1.0 / (1.0 + math.exp(-z))
-    ez = math.exp(z)
-    return ez / (1.0 + ez)
+    """Eq. 6, stable for large |z|: 1 / (1 + e^-z) for z >= 0, e^z / (1 + e^z) below (a select, no branch)."""
+    e = exp_neg(abs(z))
+    return (1.0 if z >= 0.0 else e) / (1.0 + e)
 
 
-@njit(cache=True)
+@kernel
 def fe_state_terms(W, b_state, b_hidden, idx, val, nnz, E_w, E_bs, beta, x):
     """Action-independent part of the forward pass for the sparse state ``(idx, val)[:nnz]``.
 
@@ -70,37 +130,59 @@ def fe_state_terms(W, b_state, b_hidden, idx, val, nnz, E_w, E_bs, beta, x):
     return bias
 
 
-@njit(cache=True)
-def fe_action_value(U, b_action, scale, x, bias, a):
-    """Q(s, a) = -F(s, a) / Z from the state terms ``x`` and ``bias`` (eq. 4-6)."""
+#: Bound on the running product of (1 + e^{-|z_k|}) factors (each <= 2) before it is folded into a log.
+_PRODUCT_LIMIT = 1e250
+
+
+@kernel(inline="always")
+def fe_action_value(U, b_action, scale, x, bias, a, e):
+    """Q(s, a) = -F(s, a) / Z from the state terms ``x`` and ``bias`` (eq. 4-6); ``e`` is K scratch.
+
+    ``sum_k softplus(z_k)`` is taken as ``sum_k max(z_k, 0) + log(prod_k (1 + e^{-|z_k|}))``: one exponential
+    per hidden node, in a loop of its own that vectorizes, and one logarithm per action instead of K
+    ``log1p`` calls. Each factor is in [1, 2], so the product loses no relative precision; its log differs
+    from the sum of ``log1p`` by a few ulps of the result.
+    """
+    K = x.shape[0]
+    for k in range(K):
+        e[k] = exp_neg(abs(x[k] + U[a, k]))
     total = bias + b_action[a]
-    for k in range(x.shape[0]):
-        total += softplus(x[k] + U[a, k])
-    return total / scale
+    prod = 1.0
+    for k in range(K):
+        total += max(x[k] + U[a, k], 0.0)  # max(NaN, 0) is NaN: a diverged learner stays visible
+        prod *= 1.0 + e[k]
+        if prod > _PRODUCT_LIMIT:  # only for K > ~830
+            total += math.log(prod)
+            prod = 1.0
+    return (total + math.log(prod)) / scale
 
 
-@njit(cache=True)
+@kernel
 def fe_hidden(U, x, a, h):
     """Hidden activations h_k = sigma(z_k) for action ``a`` (eq. 5)."""
     for k in range(x.shape[0]):
         h[k] = sigmoid(x[k] + U[a, k])
 
 
-@njit(cache=True)
+@kernel(inline="always")
 def fe_value_and_hidden(U, b_action, scale, x, bias, a, h):
-    """``fe_action_value`` and ``fe_hidden`` in one pass: one exponential per hidden node."""
+    """``fe_action_value`` and ``fe_hidden`` in one pass over the same exponentials."""
+    K = x.shape[0]
+    for k in range(K):
+        h[k] = exp_neg(abs(x[k] + U[a, k]))
     total = bias + b_action[a]
-    for k in range(x.shape[0]):
+    prod = 1.0
+    for k in range(K):
         z = x[k] + U[a, k]
-        if z > 0.0:
-            e = math.exp(-z)
-            total += z + math.log1p(e)
-            h[k] = 1.0 / (1.0 + e)
-        else:
-            e = math.exp(z)
-            total += math.log1p(e)
-            h[k] = e / (1.0 + e)
-    return total / scale
+        e = h[k]
+        d = 1.0 + e
+        total += max(z, 0.0)
+        prod *= d
+        h[k] = (1.0 if z > 0.0 else e) / d  # sigma(z), without cancellation on either side
+        if prod > _PRODUCT_LIMIT:
+            total += math.log(prod)
+            prod = 1.0
+    return (total + math.log(prod)) / scale
 
 
 def free_energy_eq4(W, U, b_state, b_action, b_hidden, s, a):
@@ -179,7 +261,10 @@ class FreeEnergyQ(ActionValueFunction):
         _, _, x, bias = self._state_terms(state)
         p = self.params
         return np.array(
-            [fe_action_value(p["U"], p["b_action"], self.scale, x, bias, a) for a in range(self.n_actions)]
+            [
+                fe_action_value(p["U"], p["b_action"], self.scale, x, bias, a, np.empty_like(x))
+                for a in range(self.n_actions)
+            ]
         )
 
     def free_energy(self, state, action):

@@ -11,13 +11,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ferl.approximators.base import ActionValueFunction, as_sparse
-from ferl.approximators.free_energy import sigmoid
+from ferl.approximators.free_energy import kernel, sigmoid
 
 
-@njit(cache=True)
+@kernel
 def nn_hidden(W, idx, val, nnz, E_w, beta, h):
     """Hidden activations delta_k of the sparse state ``(idx, val)[:nnz]``, weights ``W + beta * E_w``."""
     K = h.shape[0]
@@ -39,7 +38,7 @@ def nn_hidden(W, idx, val, nnz, E_w, beta, h):
         h[k] = sigmoid(h[k])
 
 
-@njit(cache=True)
+@kernel(inline="always")
 def nn_action_value(V, h, a):
     """Q(s, a) = sum_k w_ka delta_k."""
     total = 0.0

@@ -10,26 +10,24 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from numba import njit
-
 from ferl.agents import traces as tr_
 from ferl.agents.sarsa import sarsa_step, select_action
+from ferl.approximators.free_energy import kernel
 from ferl.envs.digit_floor import START_DIGIT, draw_episode_images, floor_step
 
 
-@njit(cache=True)
+@kernel
 def run_digit_floor(
     kind, W, head, b_state, b_action, b_hidden, scale, tr,
     next_state, reward_table, terminal_table, active_idx, active_count, choice, env_rng, max_steps,
-    gamma, lam, alpha, tau0, tauk, first_episode, n_episodes, draw_first, agent_rng, work, q,
+    gamma, lam, alpha, tau0, tauk, first_episode, n_episodes, draw_first, agent_rng, work, q, ones,
     out_reward, out_steps, out_tau,
 ):  # fmt: skip
     """Run ``n_episodes`` episodes; returns how many finished (fewer when learning diverged).
 
     ``draw_first`` is False when the environment was just reset (its episode images already drawn).
+    ``ones`` holds the pixel values of the active inputs (float64, at least 784 long).
     """
-    ones = np.ones(active_idx.shape[2])
     n_images = active_idx.shape[1]
     for e in range(n_episodes):
         episode = first_episode + e

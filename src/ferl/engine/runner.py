@@ -36,7 +36,7 @@ def _digit_floor_chunk(agent, env, first_episode, n, reset_first, max_steps):
         *_learner_args(agent),
         base.next_state, base.reward_table, base.terminal_table, base.active_idx, base.active_count,
         base.choice, base.np_random, max_steps,
-        *_schedule_args(agent, first_episode, n, reset_first),
+        *_schedule_args(agent, first_episode, n, reset_first), np.ones(base.active_idx.shape[2]),
         out["reward"], out["steps"], out["tau"],
     )  # fmt: skip
     return done, out

@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
 from ferl.agents import traces as tr_
 from ferl.agents.sarsa import sarsa_step, select_action
+from ferl.approximators.free_energy import kernel
 from ferl.envs.robot_world import robot_observe, robot_reset, robot_step, start_area_of
 
 
-@njit(cache=True)
+@kernel
 def run_visual_navigation(
     kind, W, head, b_state, b_action, b_hidden, scale, tr,
     world, pose, goal, env_rng, max_steps,

@@ -1,0 +1,79 @@
+"""The float32 mode: the kernels run on float32 weights, and it learns the digit floor as float64 does.
+
+``resolve_config(..., dtype="float32")`` casts the approximator's parameters, and the traces follow them, so
+Numba compiles float32 versions of the kernels: every parameter and trace array is read and written as
+float32. The sums over the active inputs, the exponentials and the TD error are accumulated in float64 (the
+learner's scratch, the trace scalars c and beta, the cached pre-activations) and rounded when stored.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from numba import types
+
+import ferl  # noqa: F401  (registers the environments)
+from ferl.agents.sarsa import SarsaLambda, sarsa_step
+from ferl.analysis.digit_floor import evaluate_greedy
+from ferl.approximators.free_energy import FreeEnergyQ
+from ferl.approximators.neural_net import NeuralNetQ
+from ferl.engine import run
+from ferl.engine.digit_floor import run_digit_floor
+from ferl.experiments.config import resolve_config
+from ferl.experiments.train import make_agent, train
+
+FLOAT32_2D = types.Array(types.float32, 2, "C")
+
+
+@pytest.mark.parametrize("method", ["scaled-ferl", "ferl", "nnrl"])
+def test_float32_arrays_and_specialised_kernels(method):
+    env, agent, env_seed = make_agent(resolve_config("gridworld", method, episodes=3, dtype="float32"))
+    run(agent, env, 3, seed=env_seed)  # the compiled engine ...
+    agent.learn(env, 1)  # ... and the Python loop, which calls sarsa_step itself
+    for name, value in agent.approximator.params.items():
+        assert value.dtype == np.float32, name
+    for name in ("E_w", "E_bs", "E_head", "E_ba", "E_bh"):
+        assert getattr(agent.traces, name).dtype == np.float32, name
+    for scratch in (agent._work, agent._q, agent.traces.fwd, agent.traces.scalars):
+        assert scratch.dtype == np.float64  # the accumulators
+    for kernel in (run_digit_floor, sarsa_step):
+        compiled_for = [sig[1] for sig in kernel.signatures]  # the type of W, the first array argument
+        assert FLOAT32_2D in compiled_for, kernel
+
+
+@pytest.mark.parametrize(
+    ("make", "alpha"),
+    [
+        (lambda: FreeEnergyQ(784, 4, 20, scale="sqrt_inputs", seed=0), 0.28),
+        (lambda: NeuralNetQ(784, 4, 20, seed=2), 0.001),
+    ],
+    ids=["scaled_ferl", "nnrl"],
+)
+def test_float32_engine_equals_learn(make, alpha):
+    """float32 keeps the guarantee of float64: the compiled engine and the Python loop give the same run."""
+    agents = [
+        SarsaLambda(make().astype(np.float32), alpha=alpha, gamma=0.96, lam=0.8, tau0=1.0, tauk=0.01, seed=3)
+        for _ in range(2)
+    ]
+    out = run(agents[0], gym.make("ferl/DigitFloor-v0"), 12, seed=21)
+    ref = agents[1].learn(gym.make("ferl/DigitFloor-v0"), 12, seed=21)
+    np.testing.assert_array_equal(out["steps"], [r["steps"] for r in ref])
+    np.testing.assert_array_equal(out["reward"], [r["reward"] for r in ref])
+    for name, value in agents[0].approximator.params.items():
+        np.testing.assert_array_equal(value, agents[1].approximator.params[name], err_msg=name)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_float32_learns_the_same_greedy_policy(seed):
+    """The learning test's runs (scaled FERL, tau0 0.5, tauk 0.01, 6000 episodes): both dtypes succeed."""
+    greedy = {}
+    for dtype in ("float64", "float32"):
+        config = resolve_config(
+            "gridworld", "scaled-ferl", episodes=6000, seed=seed, tau0=0.5, tauk=0.01, dtype=dtype
+        )
+        result = train(config)
+        assert result.summary["success"], (dtype, result.summary["greedy_optimal_fraction"])
+        assert result.approximator.params["W"].dtype == np.dtype(dtype)
+        greedy[dtype] = evaluate_greedy(result.approximator, result.env).greedy
+    np.testing.assert_array_equal(greedy["float32"], greedy["float64"])
