@@ -76,8 +76,17 @@ def test_corrupt_mnist_file_is_named(tmp_path):
     assert "Traceback" not in result.output
 
 
+def test_bench_robot_and_bad_goals():
+    result = invoke("bench", "--task", "robot", "--goals", "1", "--episodes", "2")
+    assert result.exit_code == 0, result.output
+    assert "robot, 1 goal" in result.output
+    result = invoke("bench", "--task", "robot", "--goals", "7")
+    assert result.exit_code == 2
+    assert "--goals" in result.output
+
+
 def test_bench_prints_steps_per_second():
-    result = invoke("bench", "--episodes", "20")
+    result = invoke("bench", "--task", "gridworld", "--episodes", "20")
     assert result.exit_code == 0, result.output
     for method in ("scaled-ferl", "ferl", "nnrl"):
         assert method in result.output

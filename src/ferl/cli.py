@@ -7,6 +7,7 @@ written) ends in one red line naming what was wrong and exit status 2, never a t
 from __future__ import annotations
 
 import enum
+from functools import partial
 from pathlib import Path
 from typing import Annotated
 
@@ -215,29 +216,63 @@ def train_robot(
     _resolve_and_train("robot", method, settings, env_kwargs, out, progress)
 
 
+class BenchTask(enum.StrEnum):
+    gridworld = "gridworld"
+    robot = "robot"
+    all = "all"
+
+
 @app.command()
 def bench(
-    episodes: Annotated[int, typer.Option(help="Episodes per method.")] = 3000,
+    task: Annotated[
+        BenchTask, typer.Option(help="Which task to time ('all': digit floor, robot 1 and 4 goals).")
+    ] = (BenchTask.all),
+    episodes: Annotated[
+        int | None, typer.Option(min=1, help="Episodes per method [digit floor 3000, robot 20].")
+    ] = None,
+    goals: Annotated[
+        list[int] | None, typer.Option("--goals", "-g", help="Robot goal counts [1 and 4].")
+    ] = None,
+    dtype: DtypeOpt = Dtype.float64,
     seed: SeedOpt = 0,
 ):
-    """Environment steps per second of the compiled engine for each method on the digit floor."""
-    from ferl.experiments.benchmark import benchmark_gridworld
+    """Environment steps per second of the compiled engine, per method and task, on one core.
 
-    try:
-        rows = benchmark_gridworld(episodes=episodes, seed=seed)
-    except ValueError as exc:
-        fail(str(exc))
-    table = Table(title=f"digit floor, {episodes} learning episodes, one core")
-    for col in ("method", "steps", "seconds", "steps/s", "us/step"):
+    The full suite (against a plain NumPy implementation, on all cores, compile times, memory) is
+    `python benchmarks/bench.py`.
+    """
+    from ferl.experiments.benchmark import benchmark_gridworld, benchmark_robot
+
+    cases = []
+    if task in (BenchTask.gridworld, BenchTask.all):
+        cases.append(("digit floor", partial(benchmark_gridworld, episodes or 3000, seed, dtype=dtype.value)))
+    if task in (BenchTask.robot, BenchTask.all):
+        for g in goals or [1, 4]:
+            if g not in (1, 2, 3, 4):
+                fail(f"--goals must be 1, 2, 3 or 4, got {g}")
+            cases.append(
+                (
+                    f"robot, {g} goal{'s' * (g > 1)}",
+                    partial(benchmark_robot, episodes or 20, seed, dtype=dtype.value, n_goals=g),
+                )
+            )
+    table = Table(title=f"learning steps per second, one core, {dtype.value}")
+    for col in ("task", "method", "steps", "seconds", "steps/s", "us/step"):
         table.add_column(col, justify="right")
-    for r in rows:
-        table.add_row(
-            r["method"],
-            f"{r['steps']:,}",
-            f"{r['seconds']:.2f}",
-            f"{r['steps_per_second']:,.0f}",
-            f"{r['us_per_step']:.2f}",
-        )
+    for label, measure in cases:
+        try:
+            rows = measure()
+        except ValueError as exc:
+            fail(str(exc))
+        for r in rows:
+            table.add_row(
+                label,
+                r["method"],
+                f"{r['steps']:,}",
+                f"{r['seconds']:.2f}",
+                f"{r['steps_per_second']:,.0f}",
+                f"{r['us_per_step']:.2f}",
+            )
     console.print(table)
 
 
