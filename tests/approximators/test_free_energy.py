@@ -377,3 +377,17 @@ def test_load_dispatches_on_class(tmp_path):
     path = tmp_path / "nn.npz"
     NeuralNetQ(N, A, K, seed=0).save(path)
     assert type(load_approximator(path)) is NeuralNetQ
+
+
+def test_initial_negative_free_energy_is_about_16_on_the_digit_floor():
+    """Section 4: "in the gridworld task, the magnitude of the initial negative free-energy is about 16 with
+    20 hidden nodes, about 80 with 100 hidden nodes" (unscaled, zero biases as here)."""
+    import gymnasium as gym
+
+    import ferl  # noqa: F401
+
+    env = gym.make("ferl/DigitFloor-v0")
+    obs, _ = env.reset(seed=0)
+    for n_hidden, paper in ((20, 16.0), (100, 80.0)):
+        values = [FreeEnergyQ(784, 4, n_hidden, seed=s).values(obs).mean() for s in range(20)]
+        assert np.mean(values) == pytest.approx(paper, rel=0.1), n_hidden
