@@ -253,6 +253,28 @@ def test_learn_is_deterministic_and_seed_dependent(make_toy_env):
     assert r1 != r3 or not np.array_equal(p1["W"], p3["W"])
 
 
+@pytest.mark.parametrize("kind", ["fe_scaled", "nn"])
+def test_learner_and_approximator_share_the_input_weights(make_toy_env, kind):
+    """The learner keeps W (and b_state) in its input layer; the approximator's arrays are views of it."""
+    approx = toy_approx(kind)
+    before = {name: arr.copy() for name, arr in approx.params.items()}
+    agent = SarsaLambda(approx, alpha=0.2, seed=0, **HYPER)
+    names = ["W", "b_state"] if kind == "fe_scaled" else ["W"]
+    for name in names:
+        assert np.shares_memory(approx.params[name], agent.traces.layer), name
+        np.testing.assert_array_equal(approx.params[name], before[name])
+    state = np.zeros(N)
+    state[[0, 2]] = 1.0
+    q_before = approx.values(state)
+    agent.learn(make_toy_env(), 3, seed=0)
+    for name in names:
+        assert not np.array_equal(approx.params[name], before[name]), name
+    assert not np.array_equal(approx.values(state), q_before)  # the approximator sees the learned weights
+    width = agent.traces.width
+    np.testing.assert_array_equal(agent.traces.layer[:, :K], approx.params["W"])
+    np.testing.assert_array_equal(agent.traces.layer[:, width:], 0.0)  # no trace left between episodes
+
+
 def test_traces_are_clean_between_episodes(make_toy_env):
     agent = SarsaLambda(toy_approx("fe_scaled"), alpha=0.2, seed=0, **HYPER)
     agent.learn(make_toy_env(), 3, seed=0)

@@ -2,8 +2,9 @@
 
 ``resolve_config(..., dtype="float32")`` casts the approximator's parameters, and the traces follow them, so
 Numba compiles float32 versions of the kernels: every parameter and trace array is read and written as
-float32. The sums over the active inputs, the exponentials and the TD error are accumulated in float64 (the
-learner's scratch, the trace scalars c and beta, the cached pre-activations) and rounded when stored.
+float32, and the row arithmetic of the input layer (the sums over the active inputs, the row updates) runs
+in float32. The exponentials and the TD error are float64 (the learner's scratch, the trace scalars c and
+beta, the cached pre-activations) and rounded when stored.
 """
 
 from __future__ import annotations
@@ -33,12 +34,12 @@ def test_float32_arrays_and_specialised_kernels(method):
     agent.learn(env, 1)  # ... and the Python loop, which calls sarsa_step itself
     for name, value in agent.approximator.params.items():
         assert value.dtype == np.float32, name
-    for name in ("E_w", "E_bs", "E_head", "E_ba", "E_bh"):
+    for name in ("layer", "E_w", "E_bs", "E_head", "E_ba", "E_bh", "sums", "step"):
         assert getattr(agent.traces, name).dtype == np.float32, name
     for scratch in (agent._work, agent._q, agent.traces.fwd, agent.traces.scalars):
-        assert scratch.dtype == np.float64  # the accumulators
+        assert scratch.dtype == np.float64  # the exponentials and the TD error
     for kernel in (run_digit_floor, sarsa_step):
-        compiled_for = [sig[1] for sig in kernel.signatures]  # the type of W, the first array argument
+        compiled_for = [sig[1] for sig in kernel.signatures]  # the type of U or V, the first array argument
         assert FLOAT32_2D in compiled_for, kernel
 
 

@@ -58,15 +58,18 @@ def softmax_sample(q, tau, rng):
 
 
 @kernel(inline="always")
-def _combine(kind, b_hidden, p, e, pb, eb, beta, x):
-    """Pre-activations ``x = p + beta*e (+ b_hidden)`` from the row sums of ``input_sums``; returns the
-    state-bias term ``pb + beta*eb`` (0 for the neural net)."""
+def _combine(kind, b_hidden, sums, beta, x):
+    """Pre-activations ``x`` of eq. 5 (free energy, with ``b_hidden``) or of the net's hidden nodes from the
+    row sums of ``input_sums`` under the lazy parameter ``beta``; returns the state-bias term
+    ``sum_i s_i b_i`` (0 for the neural net)."""
+    K = x.shape[0]
+    width = sums.shape[0] // 2
     if kind == FREE_ENERGY:
-        for k in range(x.shape[0]):
-            x[k] = b_hidden[k] + (p[k] + beta * e[k])
-        return pb + beta * eb
-    for k in range(x.shape[0]):
-        x[k] = p[k] + beta * e[k]
+        for k in range(K):
+            x[k] = b_hidden[k] + (sums[k] + beta * sums[width + k])
+        return sums[K] + beta * sums[width + K]
+    for k in range(K):
+        x[k] = sums[k] + beta * sums[width + k]
     return 0.0
 
 
@@ -84,10 +87,10 @@ def _action_values(kind, head, b_action, scale, x, bias, h, q):
 
 
 @kernel(inline="always")
-def _remember(tr, kind, b_hidden, p, e, pb, eb, idx, nnz):
+def _remember(tr, kind, b_hidden, sums, idx, nnz):
     """Store the pre-activations of state ``idx[:nnz]`` under the current parameters for the next step."""
     info = tr.fwd_info
-    info[3] = _combine(kind, b_hidden, p, e, pb, eb, tr.scalars[1], tr.fwd)
+    info[3] = _combine(kind, b_hidden, sums, tr.scalars[1], tr.fwd)
     info[0] = 1.0
     info[1] = nnz
     info[2] = idx[0] if nnz > 0 else -1
@@ -101,35 +104,35 @@ def _is_remembered(tr, idx, nnz):
 
 
 @kernel
-def q_values(kind, W, head, b_state, b_action, b_hidden, scale, tr, idx, val, nnz, work, q):
-    """Q_t(s, a) for all actions under the learner's current (lazy) parameters; ``work`` is (5, K) scratch.
+def q_values(kind, head, b_action, b_hidden, scale, tr, idx, val, nnz, work, q):
+    """Q_t(s, a) for all actions under the learner's current (lazy) parameters; ``work`` is (2, K) float64
+    scratch.
 
     Also caches the pre-activations of ``s`` in ``tr.fwd`` for a ``sarsa_step`` that starts from ``s``.
     """
-    p = work[3]
-    e = work[4]
-    pb, eb = tr_.input_sums(W, b_state, tr, idx, val, nnz, p, e)
-    _remember(tr, kind, b_hidden, p, e, pb, eb, idx, nnz)
+    tr_.input_sums(tr, idx, val, nnz)
+    _remember(tr, kind, b_hidden, tr.sums, idx, nnz)
     _action_values(kind, head, b_action, scale, tr.fwd, tr.fwd_info[3], work[1], q)
 
 
 @kernel
-def select_action(kind, W, head, b_state, b_action, b_hidden, scale, tr, idx, val, nnz, tau, rng, work, q):
+def select_action(kind, head, b_action, b_hidden, scale, tr, idx, val, nnz, tau, rng, work, q):
     """Softmax action for state ``(idx, val)`` (eq. 13); used at the start of each episode."""
-    q_values(kind, W, head, b_state, b_action, b_hidden, scale, tr, idx, val, nnz, work, q)
+    q_values(kind, head, b_action, b_hidden, scale, tr, idx, val, nnz, work, q)
     return softmax_sample(q, tau, rng)
 
 
 @kernel
 def sarsa_step(
-    kind, W, head, b_state, b_action, b_hidden, scale, tr,
+    kind, head, b_action, b_hidden, scale, tr,
     idx, val, nnz, action, reward, terminal, nidx, nval, nnnz,
     gamma, lam, alpha, tau, rng, work, q,
 ):  # fmt: skip
     """Learn from one transition (s_t, a_t, r_t, s_{t+1}) and return ``(a_{t+1}, delta_t)``.
 
-    ``work`` is (5, K) float64 scratch and ``q`` (N_a,) scratch. When ``terminal`` the next state is not
-    read and a_{t+1} = -1. A non-finite delta (or non-finite Q) returns at once with a_{t+1} = -1 and no
+    The input weights (and state biases) are read and written in ``tr.layer``. ``work`` is (2, K) float64
+    scratch and ``q`` (N_a,) scratch. When ``terminal`` the next state is
+    not read and a_{t+1} = -1. A non-finite delta (or non-finite Q) returns at once with a_{t+1} = -1 and no
     parameter update, so the caller stops a diverged run at the first step whose TD error is not finite (the
     update before it may already have overflowed some parameters). The traces may already hold this step's
     gradient then; it leaves W + beta*E_hat unchanged and the caller's end-of-episode fold discards it.
@@ -140,52 +143,51 @@ def sarsa_step(
     ``sarsa_step`` that saw its s_t, with no parameter change in between (as in an episode loop); otherwise
     it recomputes the pass (a cheap check on ``nnz`` and the first index catches a different state).
     """
+    K = tr.fwd.shape[0]
+    width = tr.layer.shape[1] // 2
     x = work[0]
     h = work[1]
-    row_grad = work[2]
-    p = work[3]
-    e = work[4]
+    step = tr.step  # [shift | gradient] of one input row, for add_input_gradient
+    sums = tr.sums
     if not _is_remembered(tr, idx, nnz):
-        pb, eb = tr_.input_sums(W, b_state, tr, idx, val, nnz, p, e)
-        _remember(tr, kind, b_hidden, p, e, pb, eb, idx, nnz)
+        tr_.input_sums(tr, idx, val, nnz)
+        _remember(tr, kind, b_hidden, sums, idx, nnz)
     # Q_t(s_t, a_t) and the gradient factors of eq. 10 / 15 under the current parameters.
     if kind == FREE_ENERGY:
         q_sa = fe_value_and_hidden(head, b_action, scale, tr.fwd, tr.fwd_info[3], action, h)
-        for k in range(h.shape[0]):
-            row_grad[k] = h[k] / scale
+        for k in range(K):
+            step[width + k] = h[k] / scale  # dQ/dW_ik = s_i h_k / Z (eq. 10)
+        step[width + K] = 1.0 / scale  # dQ/db_i = s_i / Z
     else:
-        for k in range(h.shape[0]):
+        for k in range(K):
             h[k] = sigmoid(tr.fwd[k])
         q_sa = nn_action_value(head, h, action)
-        for k in range(h.shape[0]):
-            row_grad[k] = h[k] * (1.0 - h[k]) * head[k, action]
+        for k in range(K):
+            step[width + k] = h[k] * (1.0 - h[k]) * head[k, action]  # eq. 15
     if not math.isfinite(q_sa):
         return -1, math.nan
     # e_t = gamma*lambda*e_{t-1} + grad Q_t(s_t, a_t)  (eq. 3 / 9). Done before Q_t(s_{t+1}, .) is computed:
     # it changes how the lazy layer is stored, not theta_t = W + beta*E_hat, and the pass over s_{t+1}
     # below must see the new E_hat to serve theta_{t+1} too.
     if gamma * lam == 0.0:  # Sarsa(0): the old trace vanishes; fold it away instead of letting c reach 0
-        tr_.fold(W, b_state, tr, True)
+        tr_.fold(tr, True)
     else:
         tr_.decay(tr, gamma * lam)
+    tr_.add_input_gradient(tr, idx, val, nnz)
     if kind == FREE_ENERGY:
-        tr_.add_input_gradient(W, b_state, tr, idx, val, nnz, row_grad, 1.0 / scale, x)
-        for k in range(h.shape[0]):
+        for k in range(K):
             tr.E_head[action, k] += h[k] / scale
             tr.E_bh[k] += h[k] / scale
         tr.E_ba[action] += 1.0 / scale
     else:
-        tr_.add_input_gradient(W, b_state, tr, idx, val, nnz, row_grad, 0.0, x)
-        for k in range(h.shape[0]):
+        for k in range(K):
             tr.E_head[k, action] += h[k]
     # a_{t+1} from the softmax policy, and the TD error (eq. 2 / 8).
     next_action = -1
     q_next = 0.0
-    pb = 0.0
-    eb = 0.0
     if not terminal:
-        pb, eb = tr_.input_sums(W, b_state, tr, nidx, nval, nnnz, p, e)
-        bias = _combine(kind, b_hidden, p, e, pb, eb, tr.scalars[1], x)
+        tr_.input_sums(tr, nidx, nval, nnnz)
+        bias = _combine(kind, b_hidden, sums, tr.scalars[1], x)
         _action_values(kind, head, b_action, scale, x, bias, h, q)
         next_action = softmax_sample(q, tau, rng)
         if next_action < 0:
@@ -199,20 +201,22 @@ def sarsa_step(
     if terminal:
         tr.fwd_info[0] = 0.0
     else:  # the pre-activations of s_{t+1} under theta_{t+1}: same row sums, new beta and b_hidden
-        _remember(tr, kind, b_hidden, p, e, pb, eb, nidx, nnnz)
+        _remember(tr, kind, b_hidden, sums, nidx, nnnz)
     if tr.scalars[0] < tr_.FOLD_BELOW:
-        tr_.fold(W, b_state, tr, False)
+        tr_.fold(tr, False)
     return next_action, delta
 
 
 def kernel_params(approximator: ActionValueFunction):
-    """The parameter arrays in the order the kernels take them: W, head, b_state, b_action, b_hidden."""
+    """The small parameter arrays in the order the kernels take them: head (U or V), b_action, b_hidden.
+
+    The input weights (and state biases) travel in the learner's ``Traces.layer``.
+    """
     p = approximator.params
-    W = p["W"]
-    empty = np.zeros(0, dtype=W.dtype)
     if approximator.kind == FREE_ENERGY:
-        return W, p["U"], p["b_state"], p["b_action"], p["b_hidden"]
-    return W, p["V"], empty, empty, empty
+        return p["U"], p["b_action"], p["b_hidden"]
+    empty = np.zeros(0, dtype=p["W"].dtype)
+    return p["V"], empty, empty
 
 
 class DivergedError(RuntimeError):
@@ -238,7 +242,9 @@ class SarsaLambda:
     Parameters
     ----------
     approximator : FreeEnergyQ or NeuralNetQ
-        The action-value function; its ``params`` are updated in place.
+        The action-value function; its ``params`` are updated in place. Its ``W`` (and ``b_state``) are
+        replaced by views of the learner's input layer (``ferl.agents.traces``): take them from ``params``
+        after building the learner.
     alpha, gamma, lam : float
         Learning rate, discount factor, trace-decay rate (Table 1: e.g. 0.01*Z or 0.001, 0.96, 0.8).
     tau0, tauk : float
@@ -262,11 +268,9 @@ class SarsaLambda:
         self.tauk = _check_rate("tauk", tauk, 0.0, math.inf)
         self.rng = np.random.default_rng(seed)
         self.episodes_done = 0
-        self.traces = tr_.make_traces(approximator.params)
-        k = approximator.n_hidden
-        # float64 scratch even for float32 parameters: the sums, exponentials and TD error accumulate in
-        # float64 and are rounded only when stored into the parameters and traces
-        self._work = np.zeros((5, k))
+        self.traces = tr_.make_traces(approximator.params)  # W and b_state become views of traces.layer
+        # float64 scratch even for float32 parameters: the exponentials and the TD error are float64
+        self._work = np.zeros((2, approximator.n_hidden))
         self._q = np.zeros(approximator.n_actions)
 
     def temperature(self, episode=None):
@@ -327,7 +331,7 @@ class SarsaLambda:
                     raise DivergedError(episode)
                 idx, val, action = nidx, nval, next_action
         finally:
-            tr_.fold(args[1], args[3], self.traces, True)
+            tr_.fold(self.traces, True)
         self.episodes_done += 1
         return {"episode": episode, "reward": total, "steps": steps, "tau": tau}
 

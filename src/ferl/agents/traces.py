@@ -15,6 +15,19 @@ that W_true is unchanged. When c falls below ``FOLD_BELOW`` (and at the end of e
 by c, and c, beta go back to 1, 0. Between episodes ``W`` is exactly W_true. The small parameters (action
 weights, hidden biases) keep ordinary dense traces. The tests check this against the dense recursion to 1e-10.
 
+**Memory layout.** The stored weights and their lazy traces sit side by side in one array, the *input
+layer* ``Traces.layer`` of shape (N_s, 2M): row i is ``[W[i], b_state[i] | E_hat[i], E_bs[i]]`` for the
+free energy (M = K + 1: the state bias is one more column, with gradient s_i / Z) and ``[W[i] | E_hat[i]]``
+for the neural net (M = K). Every per-row operation of a step is then one loop over 2M contiguous numbers:
+the forward pass adds the row to a (2M,) sum, the gradient adds a (2M,) vector to it. That is about twice
+as fast as separate arrays, whose 20-wide loops spend most of their time in loop set-up and remainders
+(benchmarks/README.md). The approximator's ``W`` and ``b_state`` become views of the layer
+(:func:`make_traces`), so they are the learner's parameters, exact between episodes.
+
+The row arithmetic (the sums of :func:`input_sums`, the row changes of :func:`add_input_gradient`) runs in
+the layer's dtype: float64 by default; with float32 parameters it is float32 throughout, which is where
+that mode's speed comes from. Everything else (exponentials, TD error, c and beta) stays float64.
+
 The forward pass reads the lazy layer through :func:`input_sums`, which keeps ``sum_i s_i W[i]`` and
 ``sum_i s_i E_hat[i]`` apart: an update changes only beta, so the learner gets the pre-activations of the
 next state under theta_t (for delta) and under theta_{t+1} (for the next step) from one pass over its rows.
@@ -38,8 +51,7 @@ FOLD_BELOW = 1e-3
 class Traces(NamedTuple):
     """Trace arrays for one learner; shapes follow the approximator's parameters."""
 
-    E_w: np.ndarray  # (N_s, K) lazy trace of the input weights W
-    E_bs: np.ndarray  # (N_s,) lazy trace of b_state (free energy) or (0,) (neural net)
+    layer: np.ndarray  # (N_s, 2M): stored input weights (and state biases) | their lazy traces E_hat
     E_head: np.ndarray  # dense trace of U (N_a, K) or of V (K, N_a)
     E_ba: np.ndarray  # (N_a,) dense trace of b_action, or (0,)
     E_bh: np.ndarray  # (K,) dense trace of b_hidden, or (0,)
@@ -49,20 +61,51 @@ class Traces(NamedTuple):
     n_touched: np.ndarray  # int64 (1,)
     fwd: np.ndarray  # float64 (K,): hidden pre-activations of the state the next step starts from
     fwd_info: np.ndarray  # float64 [valid, nnz, first index, state-bias term] of that state
+    sums: np.ndarray  # (2M,) scratch of input_sums, in the layer's dtype
+    step: np.ndarray  # (2M,) scratch of add_input_gradient, in the layer's dtype
+
+    @property
+    def width(self):
+        """M: the stored columns of a layer row (K, plus one for the state bias of the free energy)."""
+        return self.layer.shape[1] // 2
+
+    @property
+    def E_w(self):
+        """The lazy trace E_hat of the input weights W, (N_s, K) (a view)."""
+        return self.layer[:, self.width : self.width + self.fwd.shape[0]]
+
+    @property
+    def E_bs(self):
+        """The lazy trace of the state biases, (N_s,) (a view), or (0,) for the neural net."""
+        if self.width == self.fwd.shape[0]:
+            return np.zeros(0, dtype=self.layer.dtype)
+        return self.layer[:, -1]
 
 
 def make_traces(params: dict[str, np.ndarray]) -> Traces:
-    """Zero traces for a parameter dict of :class:`FreeEnergyQ` or :class:`NeuralNetQ`."""
+    """Zero traces for a parameter dict of :class:`FreeEnergyQ` or :class:`NeuralNetQ`.
+
+    Moves ``params["W"]`` (and ``params["b_state"]``) into the new input layer and replaces them in ``params``
+    by views of it, so the approximator and the learner share one copy of the weights. Arrays taken from
+    ``params`` before this call are no longer the live ones.
+    """
     W = params["W"]
-    n_inputs = W.shape[0]
+    n_inputs, K = W.shape
+    has_bias = "b_state" in params
+    M = K + 1 if has_bias else K
+    layer = np.zeros((n_inputs, 2 * M), dtype=W.dtype)
+    layer[:, :K] = W
+    params["W"] = layer[:, :K]
+    if has_bias:
+        layer[:, K] = params["b_state"]
+        params["b_state"] = layer[:, K]
     head = params["U"] if "U" in params else params["V"]
 
     def zeros_like(name):
         return np.zeros_like(params[name]) if name in params else np.zeros(0, dtype=W.dtype)
 
     return Traces(
-        E_w=np.zeros_like(W),
-        E_bs=zeros_like("b_state"),
+        layer=layer,
         E_head=np.zeros_like(head),
         E_ba=zeros_like("b_action"),
         E_bh=zeros_like("b_hidden"),
@@ -70,8 +113,10 @@ def make_traces(params: dict[str, np.ndarray]) -> Traces:
         touched=np.zeros(n_inputs, dtype=np.bool_),
         touched_rows=np.zeros(n_inputs, dtype=np.int64),
         n_touched=np.zeros(1, dtype=np.int64),
-        fwd=np.zeros(W.shape[1]),
+        fwd=np.zeros(K),
         fwd_info=np.zeros(4),
+        sums=np.zeros(2 * M, dtype=W.dtype),
+        step=np.zeros(2 * M, dtype=W.dtype),
     )
 
 
@@ -116,67 +161,46 @@ def decay(tr, gamma_lambda):
 
 
 @kernel(inline="always")
-def input_sums(W, b_state, tr, idx, val, nnz, p, e):
-    """Row sums of the lazy input layer over the sparse state ``(idx, val)[:nnz]``.
+def input_sums(tr, idx, val, nnz):
+    """Row sums of the input layer over the sparse state ``(idx, val)[:nnz]``, into ``tr.sums`` (2M,).
 
-    Writes ``p_k = sum_i s_i W[i, k]`` and ``e_k = sum_i s_i E_hat[i, k]`` and returns the matching sums for
-    the state biases, ``(sum_i s_i b_i, sum_i s_i E_bs[i])`` (zeros when ``b_state`` is empty). The true
-    pre-activation under any beta is ``p + beta * e``. Rows not touched this episode have ``E_hat = 0`` and
-    are not read.
+    ``sums[:M]`` gets ``sum_i s_i [W[i], b_state[i]]`` and ``sums[M:]`` ``sum_i s_i [E_hat[i], E_bs[i]]``; the
+    true pre-activation under any beta is ``sums[k] + beta * sums[M + k]``. Rows not touched this episode
+    have E_hat = 0 and add nothing to the second half.
     """
-    K = p.shape[0]
-    for k in range(K):
-        p[k] = 0.0
-        e[k] = 0.0
-    pb = 0.0
-    eb = 0.0
-    has_bias = b_state.shape[0] > 0
-    E_w = tr.E_w
+    layer = tr.layer
+    sums = tr.sums
+    width2 = layer.shape[1]
+    for k in range(width2):
+        sums[k] = 0.0
     for n in range(nnz):
         i = idx[n]
         s = val[n]
         if s == 1.0:  # binary pixels, nearly all inputs: the same sums without the products
-            for k in range(K):
-                p[k] += W[i, k]
-            if has_bias:
-                pb += b_state[i]
-            if tr.touched[i]:  # E_hat is 0 in the other rows
-                for k in range(K):
-                    e[k] += E_w[i, k]
-                if has_bias:
-                    eb += tr.E_bs[i]
+            for k in range(width2):
+                sums[k] += layer[i, k]
         else:
-            for k in range(K):
-                p[k] += W[i, k] * s
-            if has_bias:
-                pb += b_state[i] * s
-            if tr.touched[i]:
-                for k in range(K):
-                    e[k] += E_w[i, k] * s
-                if has_bias:
-                    eb += tr.E_bs[i] * s
-    return pb, eb
+            for k in range(width2):
+                sums[k] += layer[i, k] * s
 
 
 @kernel(inline="always")
-def add_input_gradient(W, b_state, tr, idx, val, nnz, row_grad, bias_grad, shift):
-    """e <- e + g for the input layer, where g_ik = s_i * row_grad_k and g_i(b_state) = s_i * bias_grad.
+def add_input_gradient(tr, idx, val, nnz):
+    """e <- e + g for the input layer, where g_i = s_i * grad and ``grad = tr.step[M:]`` (M numbers: the
+    gradient factors of W[i], and of b_state[i] for the free energy).
 
-    Only the active rows are touched; ``W`` and ``b_state`` are shifted so that W + beta*E_hat is unchanged.
-    ``bias_grad`` is ignored when the approximator has no state biases (``E_bs`` empty). ``row_grad`` is
-    overwritten with ``row_grad / c``, and ``shift`` (K scratch) with ``beta * row_grad / c``.
+    Only the active rows are touched; their stored weights are shifted so that W + beta*E_hat is unchanged.
+    ``tr.step`` is overwritten with ``[-beta * grad / c | grad / c]``, the change of a binary input's row.
     """
+    step = tr.step
     c = tr.scalars[0]
     beta = tr.scalars[1]
     inv_c = 1.0 / c
-    has_bias = tr.E_bs.shape[0] > 0
-    K = row_grad.shape[0]
-    E_w = tr.E_w
-    for k in range(K):
-        row_grad[k] *= inv_c
-        shift[k] = beta * row_grad[k]
-    bias_g = bias_grad * inv_c
-    bias_shift = beta * bias_g
+    layer = tr.layer
+    width = layer.shape[1] // 2
+    for k in range(width):
+        step[width + k] *= inv_c
+        step[k] = -(beta * step[width + k])
     for n in range(nnz):
         i = idx[n]
         s = val[n]
@@ -184,23 +208,14 @@ def add_input_gradient(W, b_state, tr, idx, val, nnz, row_grad, bias_grad, shift
             tr.touched[i] = True
             tr.touched_rows[tr.n_touched[0]] = i
             tr.n_touched[0] += 1
-        if s == 1.0:  # binary pixels: g = row_grad exactly, and beta * g = shift
-            for k in range(K):
-                E_w[i, k] += row_grad[k]
-            for k in range(K):
-                W[i, k] -= shift[k]
-            if has_bias:
-                tr.E_bs[i] += bias_g
-                b_state[i] -= bias_shift
+        if s == 1.0:  # binary pixels: g = grad exactly, and the shift is beta * g
+            for k in range(2 * width):
+                layer[i, k] += step[k]
         else:
-            for k in range(K):
-                g = s * row_grad[k]
-                E_w[i, k] += g
-                W[i, k] -= beta * g
-            if has_bias:
-                g = s * bias_g
-                tr.E_bs[i] += g
-                b_state[i] -= beta * g
+            for k in range(width):
+                g = s * step[width + k]
+                layer[i, width + k] += g
+                layer[i, k] -= beta * g
 
 
 @kernel(inline="always")
@@ -213,30 +228,25 @@ def apply_update(head, b_action, b_hidden, tr, alpha_delta):
 
 
 @kernel
-def fold(W, b_state, tr, reset):
-    """Fold beta*E_hat into W over the touched rows; with ``reset`` also zero every trace (episode end).
-
-    A reset also drops the cached forward pass (``fwd_info[0] = 0``).
+def fold(tr, reset):
+    """Fold beta*E_hat into the stored weights over the touched rows; with ``reset`` also zero every trace
+    (episode end). A reset also drops the cached forward pass (``fwd_info[0] = 0``).
     """
     c = tr.scalars[0]
     beta = tr.scalars[1]
-    has_bias = tr.E_bs.shape[0] > 0
-    K = W.shape[1]
-    E_w = tr.E_w
+    layer = tr.layer
+    width = layer.shape[1] // 2
     for n in range(tr.n_touched[0]):
         i = tr.touched_rows[n]
         if reset:
-            for k in range(K):
-                W[i, k] += beta * E_w[i, k]
-                E_w[i, k] = 0.0
+            for k in range(width):
+                layer[i, k] += beta * layer[i, width + k]
+                layer[i, width + k] = 0.0
             tr.touched[i] = False
         else:
-            for k in range(K):
-                W[i, k] += beta * E_w[i, k]
-                E_w[i, k] *= c
-        if has_bias:
-            b_state[i] += beta * tr.E_bs[i]
-            tr.E_bs[i] = 0.0 if reset else c * tr.E_bs[i]
+            for k in range(width):
+                layer[i, k] += beta * layer[i, width + k]
+                layer[i, width + k] *= c
     if reset:
         tr.n_touched[0] = 0
         _scale2(tr.E_head, 0.0)

@@ -102,31 +102,22 @@ def sigmoid(z):
 
 
 @kernel
-def fe_state_terms(W, b_state, b_hidden, idx, val, nnz, E_w, E_bs, beta, x):
+def fe_state_terms(W, b_state, b_hidden, idx, val, nnz, x):
     """Action-independent part of the forward pass for the sparse state ``(idx, val)[:nnz]``.
 
-    Writes ``x_k = sum_i w_ik s_i + b_k`` into ``x`` and returns ``sum_i b_i s_i``. The effective weights are
-    ``W + beta * E_w`` and ``b_state + beta * E_bs`` (the lazy-trace representation of the learner, see
-    ``ferl.agents.traces``); with ``beta == 0`` the trace arrays are not read and may be empty.
+    Writes ``x_k = sum_i w_ik s_i + b_k`` into ``x`` and returns ``sum_i b_i s_i``. (The learner reads its
+    lazy parameters through ``ferl.agents.traces.input_sums`` instead.)
     """
     K = x.shape[0]
     for k in range(K):
         x[k] = b_hidden[k]
     bias = 0.0
-    if beta == 0.0:
-        for n in range(nnz):
-            i = idx[n]
-            s = val[n]
-            bias += b_state[i] * s
-            for k in range(K):
-                x[k] += W[i, k] * s
-    else:
-        for n in range(nnz):
-            i = idx[n]
-            s = val[n]
-            bias += (b_state[i] + beta * E_bs[i]) * s
-            for k in range(K):
-                x[k] += (W[i, k] + beta * E_w[i, k]) * s
+    for n in range(nnz):
+        i = idx[n]
+        s = val[n]
+        bias += b_state[i] * s
+        for k in range(K):
+            x[k] += W[i, k] * s
     return bias
 
 
@@ -250,10 +241,7 @@ class FreeEnergyQ(ActionValueFunction):
         idx, val = as_sparse(state, self.n_inputs)
         p = self.params
         x = np.empty(self.n_hidden, dtype=p["W"].dtype)
-        no_trace = np.empty((0, self.n_hidden), dtype=p["W"].dtype)
-        bias = fe_state_terms(
-            p["W"], p["b_state"], p["b_hidden"], idx, val, idx.size, no_trace, no_trace[:, 0], 0.0, x
-        )
+        bias = fe_state_terms(p["W"], p["b_state"], p["b_hidden"], idx, val, idx.size, x)
         return idx, val, x, bias
 
     def values(self, state):

@@ -17,23 +17,16 @@ from ferl.approximators.free_energy import kernel, sigmoid
 
 
 @kernel
-def nn_hidden(W, idx, val, nnz, E_w, beta, h):
-    """Hidden activations delta_k of the sparse state ``(idx, val)[:nnz]``, weights ``W + beta * E_w``."""
+def nn_hidden(W, idx, val, nnz, h):
+    """Hidden activations delta_k of the sparse state ``(idx, val)[:nnz]``."""
     K = h.shape[0]
     for k in range(K):
         h[k] = 0.0
-    if beta == 0.0:
-        for n in range(nnz):
-            i = idx[n]
-            s = val[n]
-            for k in range(K):
-                h[k] += W[i, k] * s
-    else:
-        for n in range(nnz):
-            i = idx[n]
-            s = val[n]
-            for k in range(K):
-                h[k] += (W[i, k] + beta * E_w[i, k]) * s
+    for n in range(nnz):
+        i = idx[n]
+        s = val[n]
+        for k in range(K):
+            h[k] += W[i, k] * s
     for k in range(K):
         h[k] = sigmoid(h[k])
 
@@ -78,7 +71,7 @@ class NeuralNetQ(ActionValueFunction):
         idx, val = as_sparse(state, self.n_inputs)
         W = self.params["W"]
         h = np.empty(self.n_hidden)
-        nn_hidden(W, idx, val, idx.size, np.empty((0, self.n_hidden), W.dtype), 0.0, h)
+        nn_hidden(W, idx, val, idx.size, h)
         return h
 
     def values(self, state):

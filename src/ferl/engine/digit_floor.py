@@ -18,7 +18,7 @@ from ferl.envs.digit_floor import START_DIGIT, draw_episode_images, floor_step
 
 @kernel
 def run_digit_floor(
-    kind, W, head, b_state, b_action, b_hidden, scale, tr,
+    kind, head, b_action, b_hidden, scale, tr,
     next_state, reward_table, terminal_table, active_idx, active_count, choice, env_rng, max_steps,
     gamma, lam, alpha, tau0, tauk, first_episode, n_episodes, draw_first, agent_rng, work, q, ones,
     out_reward, out_steps, out_tau,
@@ -38,7 +38,7 @@ def run_digit_floor(
         idx = active_idx[state, choice[state]]
         nnz = active_count[state, choice[state]]
         action = select_action(
-            kind, W, head, b_state, b_action, b_hidden, scale, tr, idx, ones, nnz, tau, agent_rng, work, q
+            kind, head, b_action, b_hidden, scale, tr, idx, ones, nnz, tau, agent_rng, work, q
         )
         if action < 0:
             return e
@@ -51,17 +51,17 @@ def run_digit_floor(
             nidx = active_idx[nstate, choice[nstate]]
             nnnz = active_count[nstate, choice[nstate]]
             next_action, delta = sarsa_step(
-                kind, W, head, b_state, b_action, b_hidden, scale, tr,
+                kind, head, b_action, b_hidden, scale, tr,
                 idx, ones, nnz, action, reward, terminated, nidx, ones, nnnz,
                 gamma, lam, alpha, tau, agent_rng, work, q,
             )  # fmt: skip
             if not math.isfinite(delta):
-                tr_.fold(W, b_state, tr, True)
+                tr_.fold(tr, True)
                 return e
             if terminated or steps >= max_steps:
                 break
             state, idx, nnz, action = nstate, nidx, nnnz, next_action
-        tr_.fold(W, b_state, tr, True)
+        tr_.fold(tr, True)
         out_reward[e] = total
         out_steps[e] = steps
         out_tau[e] = tau

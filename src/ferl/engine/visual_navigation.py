@@ -18,7 +18,7 @@ from ferl.envs.robot_world import robot_observe, robot_reset, robot_step, start_
 
 @kernel
 def run_visual_navigation(
-    kind, W, head, b_state, b_action, b_hidden, scale, tr,
+    kind, head, b_action, b_hidden, scale, tr,
     world, pose, goal, env_rng, max_steps,
     gamma, lam, alpha, tau0, tauk, first_episode, n_episodes, reset_first, agent_rng, work, q,
     idx_a, val_a, idx_b, val_b, out_reward, out_steps, out_tau, out_goal, out_collisions, out_start,
@@ -37,7 +37,7 @@ def run_visual_navigation(
         start = start_area_of(world, pose[0], pose[1])
         nnz = robot_observe(world, pose, goal[0], idx_a, val_a)
         action = select_action(
-            kind, W, head, b_state, b_action, b_hidden, scale, tr, idx_a, val_a, nnz, tau, agent_rng, work, q
+            kind, head, b_action, b_hidden, scale, tr, idx_a, val_a, nnz, tau, agent_rng, work, q
         )
         if action < 0:
             return e
@@ -52,18 +52,18 @@ def run_visual_navigation(
             collisions += collided
             nnnz = robot_observe(world, pose, goal[0], nxt_idx, nxt_val)
             next_action, delta = sarsa_step(
-                kind, W, head, b_state, b_action, b_hidden, scale, tr,
+                kind, head, b_action, b_hidden, scale, tr,
                 cur_idx, cur_val, nnz, action, reward, terminated, nxt_idx, nxt_val, nnnz,
                 gamma, lam, alpha, tau, agent_rng, work, q,
             )  # fmt: skip
             if not math.isfinite(delta):
-                tr_.fold(W, b_state, tr, True)
+                tr_.fold(tr, True)
                 return e
             if terminated or steps >= max_steps:
                 break
             action, nnz = next_action, nnnz
             cur_idx, cur_val, nxt_idx, nxt_val = nxt_idx, nxt_val, cur_idx, cur_val
-        tr_.fold(W, b_state, tr, True)
+        tr_.fold(tr, True)
         out_reward[e] = total
         out_steps[e] = steps
         out_tau[e] = tau
