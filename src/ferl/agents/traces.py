@@ -171,16 +171,18 @@ def input_sums(tr, idx, val, nnz):
     layer = tr.layer
     sums = tr.sums
     width2 = layer.shape[1]
+    width = width2 // 2
     for k in range(width2):
         sums[k] = 0.0
     for n in range(nnz):
         i = idx[n]
         s = val[n]
+        end = width2 if tr.touched[i] else width  # E_hat is 0 in untouched rows: read the weights only
         if s == 1.0:  # binary pixels, nearly all inputs: the same sums without the products
-            for k in range(width2):
+            for k in range(end):
                 sums[k] += layer[i, k]
         else:
-            for k in range(width2):
+            for k in range(end):
                 sums[k] += layer[i, k] * s
 
 
