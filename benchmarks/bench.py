@@ -132,23 +132,41 @@ def _timed_run(label, method, episodes, seed, barrier):
     return int(records["steps"].sum()), start, time.time(), time.process_time() - cpu
 
 
-def aggregate_rate(pool, barrier, workers, label, method, episodes):
-    """Steps/s of ``workers`` independent runs (seeds 0, 1, ...) started together, one per process.
+def aggregate_rate(pool, barriers, workers, label, method, episodes, repeats=1):
+    """Steps/s of a batch of ``workers`` independent runs (seeds 0, 1, ...) on all cores and on one core.
 
-    ``steps_per_cpu_second`` sums each run's steps per second of its own CPU time: the aggregate that the
-    runs would reach with a core each, whatever else the machine is doing (the wall-clock figure is lower
-    when other processes hold some of the cores).
+    Each round runs the batch twice in the same worker processes: one run per process, all started together
+    at a barrier (``steps_per_second``: total steps over the wall-clock time from the first start to the
+    last end), and the same runs one after the other in one process (``one_core_steps_per_second``). The
+    rounds alternate so that both see the same machine; the best round of each is kept. Their ratio is the
+    scaling. ``steps_per_cpu_second`` sums each run's steps per second of its own CPU time: what the batch
+    reaches with a core per run, whatever else the machine is doing.
     """
-    futures = [pool.submit(_timed_run, label, method, episodes, seed, barrier) for seed in range(workers)]
-    results = [f.result() for f in futures]
-    steps = sum(r[0] for r in results)
-    wall = max(r[2] for r in results) - min(r[1] for r in results)
+    best_all, best_one = None, None
+    for _ in range(repeats):
+        futures = [
+            pool.submit(_timed_run, label, method, episodes, seed, barriers[workers])
+            for seed in range(workers)
+        ]
+        together = [f.result() for f in futures]
+        alone = [
+            pool.submit(_timed_run, label, method, episodes, seed, barriers[1]).result()
+            for seed in range(workers)
+        ]
+        steps = sum(r[0] for r in together)
+        wall = max(r[2] for r in together) - min(r[1] for r in together)
+        wall_one = sum(r[2] - r[1] for r in alone)
+        row = {"steps": steps, "seconds": wall, "steps_per_cpu_second": sum(r[0] / r[3] for r in together)}
+        if best_all is None or wall < best_all["seconds"]:
+            best_all = row
+        if best_one is None or wall_one < best_one:
+            best_one = wall_one
     return {
         "workers": workers,
-        "steps": steps,
-        "seconds": wall,
-        "steps_per_second": steps / wall,
-        "steps_per_cpu_second": sum(r[0] / r[3] for r in results),
+        **best_all,
+        "steps_per_second": best_all["steps"] / best_all["seconds"],
+        "one_core_seconds": best_one,
+        "one_core_steps_per_second": best_all["steps"] / best_one,
     }
 
 
@@ -244,13 +262,13 @@ def run_suite(size="full", labels=tuple(TASKS), methods=METHODS, workers=None, p
         engine_rate(label, methods[0], 1, dtype="float32")
     ctx = get_context("spawn")  # a clean process per worker, as a user's batch of runs would be
     with Manager() as manager, ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        barrier = manager.Barrier(workers)
+        barriers = {1: manager.Barrier(1), workers: manager.Barrier(workers)}
         for label in labels:
             task = TASKS[label][0]
             episodes, numpy_steps = sizes[task]
             for method in methods:
                 progress(f"{label} {method} ...")
-                rows.append(_measure(label, method, episodes, numpy_steps, repeats, pool, barrier, workers))
+                rows.append(_measure(label, method, episodes, numpy_steps, repeats, pool, barriers, workers))
     if startup:
         progress("start-up times (fresh python processes) ...")
         more = {"gridworld": sizes["gridworld"][0], "robot": sizes["robot"][0]}
@@ -259,11 +277,13 @@ def run_suite(size="full", labels=tuple(TASKS), methods=METHODS, workers=None, p
     protocol = {
         "size": size,
         "repeats_best_of": repeats,
-        "engine": "fresh learner (Table 1 settings, seed 0), 2 warm-up episodes, then the timed episodes",
+        "engine": "fresh learner (Table 1 settings, seed 0), 2 warm-up episodes, then the timed episodes; "
+        "float64, float32 and NumPy timings alternate in rounds, best of each",
         "engine_episodes": {t: sizes[t][0] for t in ("gridworld", "robot")},
         "numpy": "fresh learner, the first N steps (its per-step cost does not depend on the policy)",
         "numpy_steps": {t: sizes[t][1] for t in ("gridworld", "robot")},
-        "aggregate": f"{workers} spawned worker processes, seeds 0..{workers - 1}, started at a barrier",
+        "aggregate": f"seeds 0..{workers - 1} in {workers} spawned worker processes started at a barrier, "
+        "against the same runs one after the other in one of them; alternating rounds, best of each",
         "startup": "python -c: launch to the end of the first learning episode; cold = empty NUMBA_CACHE_DIR",
         "threads": {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
     }
@@ -272,13 +292,19 @@ def run_suite(size="full", labels=tuple(TASKS), methods=METHODS, workers=None, p
     return {"machine": machine, "protocol": protocol, "rows": rows}
 
 
-def _measure(label, method, episodes, numpy_steps, repeats, pool, barrier, workers):
-    """One row of the table: every measurement but the start-up times."""
-    f64 = engine_rate(label, method, episodes, repeats=repeats)
-    f32 = engine_rate(label, method, episodes, dtype="float32", repeats=repeats)
-    ref = numpy_rate(label, method, numpy_steps, repeats=repeats)
+def _measure(label, method, episodes, numpy_steps, repeats, pool, barriers, workers):
+    """One row of the table: every measurement but the start-up times.
+
+    The one-core timings (engine float64, float32, NumPy) alternate in ``repeats`` rounds and the best of
+    each is kept, so that a slow phase of a shared machine does not fall on one of them only.
+    """
+    f64 = f32 = ref = None
+    for _ in range(repeats):
+        f64 = _faster(f64, engine_rate(label, method, episodes))
+        f32 = _faster(f32, engine_rate(label, method, episodes, dtype="float32"))
+        ref = _faster(ref, numpy_rate(label, method, numpy_steps))
     check = check_same_episodes(label, method, n_steps=min(CHECK_STEPS, 10 * numpy_steps))
-    agg = aggregate_rate(pool, barrier, workers, label, method, episodes)
+    agg = aggregate_rate(pool, barriers, workers, label, method, episodes, repeats)
     one_core_cpu_rate = f64["steps"] / f64["cpu_seconds"]
     return {
         "task": label,
@@ -289,10 +315,14 @@ def _measure(label, method, episodes, numpy_steps, repeats, pool, barrier, worke
         "speedup_vs_numpy": f64["steps_per_second"] / ref["steps_per_second"],
         "float32_speedup": f32["steps_per_second"] / f64["steps_per_second"],
         "aggregate": agg,
-        "aggregate_scaling": agg["steps_per_second"] / f64["steps_per_second"],
+        "aggregate_scaling": agg["steps_per_second"] / agg["one_core_steps_per_second"],
         "aggregate_cpu_scaling": agg["steps_per_cpu_second"] / one_core_cpu_rate,
         "equivalence": check,
     }
+
+
+def _faster(best, row):
+    return row if best is None or row["steps_per_second"] > best["steps_per_second"] else best
 
 
 def _startup_rows(rows, labels, methods, more):
