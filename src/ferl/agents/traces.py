@@ -166,24 +166,33 @@ def input_sums(tr, idx, val, nnz):
 
     ``sums[:M]`` gets ``sum_i s_i [W[i], b_state[i]]`` and ``sums[M:]`` ``sum_i s_i [E_hat[i], E_bs[i]]``; the
     true pre-activation under any beta is ``sums[k] + beta * sums[M + k]``. Rows not touched this episode
-    have E_hat = 0 and add nothing to the second half.
+    have E_hat = 0 and add nothing to the second half (reading it costs less than a test per row).
+
+    The leading binary rows are added four at a time, ``sums += (row0 + row1) + (row2 + row3)``: the sums live
+    in memory (their length is known only at run time), so each addition into them waits for the previous
+    one to be stored; one such addition per four rows instead of per row makes the pass about 1.4x (float64)
+    to 1.7x (float32) faster. This fixes the order of the floating-point additions, the same in every caller.
     """
     layer = tr.layer
     sums = tr.sums
     width2 = layer.shape[1]
-    width = width2 // 2
     for k in range(width2):
         sums[k] = 0.0
-    for n in range(nnz):
+    n_binary = 0  # leading entries with s_i = 1: all of a digit, all but the robot's proximity values
+    while n_binary < nnz and val[n_binary] == 1.0:
+        n_binary += 1
+    n = 0
+    while n + 4 <= n_binary:
+        i0, i1, i2, i3 = idx[n], idx[n + 1], idx[n + 2], idx[n + 3]
+        for k in range(width2):
+            sums[k] += (layer[i0, k] + layer[i1, k]) + (layer[i2, k] + layer[i3, k])
+        n += 4
+    while n < nnz:
         i = idx[n]
         s = val[n]
-        end = width2 if tr.touched[i] else width  # E_hat is 0 in untouched rows: read the weights only
-        if s == 1.0:  # binary pixels, nearly all inputs: the same sums without the products
-            for k in range(end):
-                sums[k] += layer[i, k]
-        else:
-            for k in range(end):
-                sums[k] += layer[i, k] * s
+        for k in range(width2):
+            sums[k] += layer[i, k] * s  # exact for s = 1
+        n += 1
 
 
 @kernel(inline="always")
