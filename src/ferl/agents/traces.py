@@ -18,9 +18,10 @@ weights, hidden biases) keep ordinary dense traces. The tests check this against
 **Memory layout.** The stored weights and their lazy traces sit side by side in one array, the *input
 layer* ``Traces.layer`` of shape (N_s, 2M): row i is ``[W[i], b_state[i] | E_hat[i], E_bs[i]]`` for the
 free energy (M = K + 1: the state bias is one more column, with gradient s_i / Z) and ``[W[i] | E_hat[i]]``
-for the neural net (M = K). Every per-row operation of a step is then one loop over 2M contiguous numbers:
-the forward pass adds the row to a (2M,) sum, the gradient adds a (2M,) vector to it. That is about twice
-as fast as separate arrays, whose 20-wide loops spend most of their time in loop set-up and remainders
+for the neural net (M = K); in float32 an odd M gets one more, always zero, column per half so that each
+row starts on a 16-byte boundary. Every per-row operation of a step is then one loop over 2M contiguous
+numbers: the forward pass adds the row to a (2M,) sum, the gradient adds a (2M,) vector to it. That is
+faster than separate arrays, whose 20-wide loops spend much of their time in loop set-up and remainders
 (benchmarks/README.md). The approximator's ``W`` and ``b_state`` become views of the layer
 (:func:`make_traces`), so they are the learner's parameters, exact between episodes.
 
@@ -66,7 +67,7 @@ class Traces(NamedTuple):
 
     @property
     def width(self):
-        """M: the stored columns of a layer row (K, plus one for the state bias of the free energy)."""
+        """M: the columns of each half of a layer row (K, +1 for the free energy's state bias, +1 padding)."""
         return self.layer.shape[1] // 2
 
     @property
@@ -77,9 +78,9 @@ class Traces(NamedTuple):
     @property
     def E_bs(self):
         """The lazy trace of the state biases, (N_s,) (a view), or (0,) for the neural net."""
-        if self.width == self.fwd.shape[0]:
+        if self.E_ba.shape[0] == 0:  # the net has no action or state biases
             return np.zeros(0, dtype=self.layer.dtype)
-        return self.layer[:, -1]
+        return self.layer[:, self.width + self.fwd.shape[0]]
 
 
 def make_traces(params: dict[str, np.ndarray]) -> Traces:
@@ -93,6 +94,8 @@ def make_traces(params: dict[str, np.ndarray]) -> Traces:
     n_inputs, K = W.shape
     has_bias = "b_state" in params
     M = K + 1 if has_bias else K
+    if (2 * M * W.dtype.itemsize) % 16:  # float32 with M odd: one zero column per half keeps rows
+        M += 1  # 16-byte aligned, which makes the row loops about a quarter faster
     layer = np.zeros((n_inputs, 2 * M), dtype=W.dtype)
     layer[:, :K] = W
     params["W"] = layer[:, :K]
