@@ -54,7 +54,7 @@ TASKS = {
 
 #: Sizes per task: engine episodes per timed run, NumPy baseline steps, repeats (best of), start-up episodes.
 SIZES = {
-    "full": {"gridworld": (3000, 2000), "robot": (20, 200), "repeats": 3},
+    "full": {"gridworld": (3000, 2000), "robot": (20, 200), "repeats": 5},
     "quick": {"gridworld": (600, 500), "robot": (4, 60), "repeats": 1},
     "tiny": {"gridworld": (3, 40), "robot": (1, 10), "repeats": 1},  # the smoke test
 }

@@ -51,3 +51,19 @@ def test_startup_measures_a_fresh_process(bench):
     """The warm start (this process's Numba cache); the cold one only differs by an empty cache directory."""
     seconds, peak_mb = bench.startup("gridworld", "nnrl", None, 1)
     assert seconds > 0 and peak_mb > 10
+
+
+def test_ab_commits_exports_a_renamed_reference_package(tmp_path):
+    """``ab_commits.py`` loads an earlier commit as ``ferl_ref``; nothing in it may point back at ferl."""
+    sys.path.insert(0, str(BENCHMARKS))
+    try:
+        import ab_commits  # noqa: PLC0415
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    ab_commits.export_reference("HEAD", tmp_path)
+    sources = {p: p.read_text() for p in (tmp_path / "ferl_ref").rglob("*.py")}
+    assert len(sources) > 20
+    for path, text in sources.items():
+        assert "from ferl." not in text and "from ferl import" not in text, path
+        assert '"ferl/DigitFloor-v0"' not in text, path
+    assert any("ferlref/DigitFloor-v0" in text for text in sources.values())
