@@ -52,11 +52,12 @@ TASKS = {
     "robot-4goals": ("robot", {"n_goals": 4}),
 }
 
-#: Sizes per task: engine episodes per timed run, NumPy baseline steps, repeats (best of), start-up episodes.
+#: Sizes per task: engine episodes per timed run and NumPy baseline steps; rounds (best of); the aggregate's
+#: seconds per run and rounds.
 SIZES = {
-    "full": {"gridworld": (3000, 2000), "robot": (20, 200), "repeats": 5},
-    "quick": {"gridworld": (600, 500), "robot": (4, 60), "repeats": 1},
-    "tiny": {"gridworld": (3, 40), "robot": (1, 10), "repeats": 1},  # the smoke test
+    "full": {"gridworld": (3000, 2000), "robot": (20, 200), "repeats": 5, "aggregate": (3.0, 2)},
+    "quick": {"gridworld": (600, 500), "robot": (4, 60), "repeats": 1, "aggregate": (1.0, 1)},
+    "tiny": {"gridworld": (3, 40), "robot": (1, 10), "repeats": 1, "aggregate": (0.05, 1)},  # the smoke test
 }
 
 #: Steps on which the NumPy implementation must reproduce the engine's episodes (episodes cut at 100 steps).
@@ -120,54 +121,65 @@ def check_same_episodes(label, method, n_steps=CHECK_STEPS, seed=0):
 # ------------------------------------------------------------------------------------------ all cores
 
 
-def _timed_run(label, method, episodes, seed, barrier):
-    """Worker: warm up (load the compiled code), wait for the others, then time one run."""
+#: Episodes per engine call in a timed aggregate run (it stops at the first call that ends past its time).
+AGGREGATE_CHUNK = {"gridworld": 20, "robot": 1}
+
+
+def _timed_run(label, method, seconds, seed, barrier):
+    """Worker: warm up (load the compiled code), wait for the others, then learn for ``seconds``."""
     task, kw = TASKS[label]
-    config = resolve_config(task, method, episodes=episodes, seed=seed, env_kwargs=kw)
+    config = resolve_config(task, method, seed=seed, env_kwargs=kw)
     env, agent, env_seed = make_agent(config)
     run_engine(agent, env, 2, seed=env_seed)
     barrier.wait()
     start, cpu = time.time(), time.process_time()
-    records = run_engine(agent, env, episodes, chunk=episodes)
-    return int(records["steps"].sum()), start, time.time(), time.process_time() - cpu
+    steps = 0
+    while time.time() - start < seconds:
+        steps += int(run_engine(agent, env, AGGREGATE_CHUNK[task])["steps"].sum())
+    return steps, start, time.time(), time.process_time() - cpu
 
 
-def aggregate_rate(pool, barriers, workers, label, method, episodes, repeats=1):
+def aggregate_rate(pool, barriers, workers, label, method, seconds, repeats=1):
     """Steps/s of a batch of ``workers`` independent runs (seeds 0, 1, ...) on all cores and on one core.
 
     Each round runs the batch twice in the same worker processes: one run per process, all started together
-    at a barrier (``steps_per_second``: total steps over the wall-clock time from the first start to the
-    last end), and the same runs one after the other in one process (``one_core_steps_per_second``). The
-    rounds alternate so that both see the same machine; the best round of each is kept. Their ratio is the
+    at a barrier and learning for ``seconds`` (``steps_per_second``: total steps over the wall-clock time
+    from the first start to the last end), and the same runs one after the other in one process, each for
+    ``seconds`` too (``one_core_steps_per_second``). Timing by duration rather than by episodes keeps every
+    window long enough on a machine whose speed drifts, whatever the method's episode lengths. The rounds
+    alternate so that both see the same machine; the best round of each is kept. Their ratio is the
     scaling. ``steps_per_cpu_second`` sums each run's steps per second of its own CPU time: what the batch
     reaches with a core per run, whatever else the machine is doing.
     """
     best_all, best_one = None, None
     for _ in range(repeats):
         futures = [
-            pool.submit(_timed_run, label, method, episodes, seed, barriers[workers])
+            pool.submit(_timed_run, label, method, seconds, seed, barriers[workers])
             for seed in range(workers)
         ]
         together = [f.result() for f in futures]
         alone = [
-            pool.submit(_timed_run, label, method, episodes, seed, barriers[1]).result()
+            pool.submit(_timed_run, label, method, seconds, seed, barriers[1]).result()
             for seed in range(workers)
         ]
         steps = sum(r[0] for r in together)
         wall = max(r[2] for r in together) - min(r[1] for r in together)
-        wall_one = sum(r[2] - r[1] for r in alone)
-        row = {"steps": steps, "seconds": wall, "steps_per_cpu_second": sum(r[0] / r[3] for r in together)}
-        if best_all is None or wall < best_all["seconds"]:
+        row = {
+            "steps": steps,
+            "seconds": wall,
+            "steps_per_second": steps / wall,
+            "steps_per_cpu_second": sum(r[0] / r[3] for r in together),
+        }
+        one = {
+            "one_core_steps": sum(r[0] for r in alone),
+            "one_core_seconds": sum(r[2] - r[1] for r in alone),
+        }
+        one["one_core_steps_per_second"] = one["one_core_steps"] / one["one_core_seconds"]
+        if best_all is None or row["steps_per_second"] > best_all["steps_per_second"]:
             best_all = row
-        if best_one is None or wall_one < best_one:
-            best_one = wall_one
-    return {
-        "workers": workers,
-        **best_all,
-        "steps_per_second": best_all["steps"] / best_all["seconds"],
-        "one_core_seconds": best_one,
-        "one_core_steps_per_second": best_all["steps"] / best_one,
-    }
+        if best_one is None or one["one_core_steps_per_second"] > best_one["one_core_steps_per_second"]:
+            best_one = one
+    return {"workers": workers, "seconds_per_run": seconds, "rounds": repeats, **best_all, **best_one}
 
 
 # ------------------------------------------------------------------------------------------ start-up
@@ -268,7 +280,19 @@ def run_suite(size="full", labels=tuple(TASKS), methods=METHODS, workers=None, p
             episodes, numpy_steps = sizes[task]
             for method in methods:
                 progress(f"{label} {method} ...")
-                rows.append(_measure(label, method, episodes, numpy_steps, repeats, pool, barriers, workers))
+                rows.append(
+                    _measure(
+                        label,
+                        method,
+                        episodes,
+                        numpy_steps,
+                        repeats,
+                        sizes["aggregate"],
+                        pool,
+                        barriers,
+                        workers,
+                    )
+                )
     if startup:
         progress("start-up times (fresh python processes) ...")
         more = {"gridworld": sizes["gridworld"][0], "robot": sizes["robot"][0]}
@@ -283,7 +307,8 @@ def run_suite(size="full", labels=tuple(TASKS), methods=METHODS, workers=None, p
         "numpy": "fresh learner, the first N steps (its per-step cost does not depend on the policy)",
         "numpy_steps": {t: sizes[t][1] for t in ("gridworld", "robot")},
         "aggregate": f"seeds 0..{workers - 1} in {workers} spawned worker processes started at a barrier, "
-        "against the same runs one after the other in one of them; alternating rounds, best of each",
+        f"{sizes['aggregate'][0]} s each, against the same runs one after the other in one of them; "
+        f"{sizes['aggregate'][1]} alternating rounds, best of each",
         "startup": "python -c: launch to the end of the first learning episode; cold = empty NUMBA_CACHE_DIR",
         "threads": {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
     }
@@ -292,7 +317,7 @@ def run_suite(size="full", labels=tuple(TASKS), methods=METHODS, workers=None, p
     return {"machine": machine, "protocol": protocol, "rows": rows}
 
 
-def _measure(label, method, episodes, numpy_steps, repeats, pool, barriers, workers):
+def _measure(label, method, episodes, numpy_steps, repeats, aggregate, pool, barriers, workers):
     """One row of the table: every measurement but the start-up times.
 
     The one-core timings (engine float64, float32, NumPy) alternate in ``repeats`` rounds and the best of
@@ -304,7 +329,7 @@ def _measure(label, method, episodes, numpy_steps, repeats, pool, barriers, work
         f32 = _faster(f32, engine_rate(label, method, episodes, dtype="float32"))
         ref = _faster(ref, numpy_rate(label, method, numpy_steps))
     check = check_same_episodes(label, method, n_steps=min(CHECK_STEPS, 10 * numpy_steps))
-    agg = aggregate_rate(pool, barriers, workers, label, method, episodes, repeats)
+    agg = aggregate_rate(pool, barriers, workers, label, method, *aggregate)
     one_core_cpu_rate = f64["steps"] / f64["cpu_seconds"]
     return {
         "task": label,
