@@ -173,8 +173,8 @@ def input_sums(tr, idx, val, nnz):
 
     The leading binary rows are added four at a time, ``sums += (row0 + row1) + (row2 + row3)``: the sums live
     in memory (their length is known only at run time), so each addition into them waits for the previous
-    one to be stored; one such addition per four rows instead of per row makes the pass about 1.4x (float64)
-    to 1.7x (float32) faster. This fixes the order of the floating-point additions, the same in every caller.
+    one to be stored; one such addition per four rows instead of per row takes 20-30 % (float64) and 17-19 %
+    (float32) off the pass. This fixes the order of the floating-point additions, the same in every caller.
     """
     layer = tr.layer
     sums = tr.sums

@@ -69,7 +69,10 @@ class ActionValueFunction:
         return int(np.argmax(self.values(state)))
 
     def astype(self, dtype):
-        """Cast the parameters in place (``float64`` is exact; ``float32`` is the fast mode)."""
+        """Cast the parameters in place (``float64`` is the reference; ``float32`` halves the memory).
+
+        Do it before building a ``SarsaLambda``: the learner takes over ``W`` and ``b_state``.
+        """
         for name, arr in self.params.items():
             self.params[name] = np.ascontiguousarray(arr, dtype=dtype)
         return self
