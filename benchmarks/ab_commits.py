@@ -22,7 +22,6 @@ import subprocess
 import sys
 import tarfile
 import tempfile
-import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -55,20 +54,15 @@ def export_reference(commit, dest):
 
 
 def load(prefix):
-    """The three functions a timing needs, from package ``prefix`` (``ferl`` or ``ferl_ref``)."""
-    config = __import__(f"{prefix}.experiments.config", fromlist=["resolve_config"])
-    train = __import__(f"{prefix}.experiments.train", fromlist=["make_agent"])
-    engine = __import__(f"{prefix}.engine", fromlist=["run"])
-    return config.resolve_config, train.make_agent, engine.run
+    """``benchmark_engine`` of package ``prefix`` (``ferl`` or ``ferl_ref``): it builds a fresh learner, runs
+    two warm-up episodes and times the next ones (``ferl.experiments.benchmark``)."""
+    return __import__(f"{prefix}.experiments.benchmark", fromlist=["benchmark_engine"]).benchmark_engine
 
 
-def time_once(impl, task, method, dtype, episodes, env_kwargs):
-    resolve_config, make_agent, run = impl
-    env, agent, seed = make_agent(resolve_config(task, method, seed=0, dtype=dtype, env_kwargs=env_kwargs))
-    run(agent, env, 2, seed=seed)
-    start = time.process_time()
-    records = run(agent, env, episodes, chunk=episodes)
-    return 1e6 * (time.process_time() - start) / int(records["steps"].sum())
+def time_once(benchmark_engine, task, method, dtype, episodes, env_kwargs):
+    """CPU microseconds per step of ``episodes`` learning episodes."""
+    row = benchmark_engine(task, method, episodes, seed=0, dtype=dtype, env_kwargs=env_kwargs)
+    return 1e6 * row["cpu_seconds"] / row["steps"]
 
 
 def compare(impls, task, method, dtype, episodes, rounds, env_kwargs):
