@@ -131,11 +131,11 @@ def sarsa_step(
     """Learn from one transition (s_t, a_t, r_t, s_{t+1}) and return ``(a_{t+1}, delta_t)``.
 
     The input weights (and state biases) are read and written in ``tr.layer``. ``work`` is (2, K) float64
-    scratch and ``q`` (N_a,) scratch. When ``terminal`` the next state is
-    not read and a_{t+1} = -1. A non-finite delta (or non-finite Q) returns at once with a_{t+1} = -1 and no
-    parameter update, so the caller stops a diverged run at the first step whose TD error is not finite (the
-    update before it may already have overflowed some parameters). The traces may already hold this step's
-    gradient then; it leaves W + beta*E_hat unchanged and the caller's end-of-episode fold discards it.
+    scratch and ``q`` (N_a,) scratch. When ``terminal`` the next state is not read and a_{t+1} = -1. A
+    non-finite delta (or non-finite Q) returns at once with a_{t+1} = -1 and no parameter update, so the
+    caller stops a diverged run at the first step whose TD error is not finite (the update before it may
+    already have overflowed some parameters). The traces may already hold this step's gradient then; it leaves
+    W + beta*E_hat unchanged and the caller's end-of-episode fold discards it.
 
     One pass over the active rows of s_{t+1} serves two steps: it gives the pre-activations under theta_t
     (for Q_t(s_{t+1}, .)) and, after the update, under theta_{t+1}, which the next call (whose s_t is this

@@ -26,8 +26,9 @@ faster than separate arrays, whose 20-wide loops spend much of their time in loo
 (:func:`make_traces`), so they are the learner's parameters, exact between episodes.
 
 The row arithmetic (the sums of :func:`input_sums`, the row changes of :func:`add_input_gradient`) runs in
-the layer's dtype: float64 by default; with float32 parameters it is float32 throughout, which is where
-that mode's speed comes from. Everything else (exponentials, TD error, c and beta) stays float64.
+the layer's dtype: float64 by default, float32 with float32 parameters (whose row loops are then somewhat
+faster, though a whole step is not: benchmarks/README.md). Everything else (exponentials, TD error, c and
+beta) stays float64.
 
 The forward pass reads the lazy layer through :func:`input_sums`, which keeps ``sum_i s_i W[i]`` and
 ``sum_i s_i E_hat[i]`` apart: an update changes only beta, so the learner gets the pre-activations of the
