@@ -612,23 +612,24 @@ def _row_range(lo, hi):
 
 
 @njit(cache=True)
-def _paint_rows(buf, base, lo, hi, row, label):
+def _paint_rows(img, lo, hi, row, label):
     """Paint one row over the azimuth interval (lo, hi), also its copies shifted by 2 pi."""
+    line = img[row * CAMERA_COLUMNS : (row + 1) * CAMERA_COLUMNS]
     j0, j1 = _column_range(lo, hi)
     for j in range(j0, j1 + 1):
-        buf[base + row * CAMERA_COLUMNS + j] = label
+        line[j] = label
     if hi > np.pi:
         j0, j1 = _column_range(lo - 2.0 * np.pi, hi - 2.0 * np.pi)
         for j in range(j0, j1 + 1):
-            buf[base + row * CAMERA_COLUMNS + j] = label
+            line[j] = label
     if lo < -np.pi:
         j0, j1 = _column_range(lo + 2.0 * np.pi, hi + 2.0 * np.pi)
         for j in range(j0, j1 + 1):
-            buf[base + row * CAMERA_COLUMNS + j] = label
+            line[j] = label
 
 
 @njit(cache=True)
-def _paint_object(world, x, y, th, goal, i, d, buf, base):
+def _paint_object(world, x, y, th, goal, i, d, img):
     hc = world.camera_height
     dd = max(d, 1e-9)
     if i < 4:  # landmark: circle, two stacked parts
@@ -648,7 +649,7 @@ def _paint_object(world, x, y, th, goal, i, d, buf, base):
             rb = (9 - r) * _PIX
             len_lower = min(rb, e_s) - max(ra, e_b)
             len_upper = min(rb, e_t) - max(ra, e_s)
-            _paint_rows(buf, base, lo, hi, r, lower if len_lower >= len_upper else upper)
+            _paint_rows(img, lo, hi, r, lower if len_lower >= len_upper else upper)
     else:  # obstacle: axis-aligned square prism
         o = world.obstacles[i - 4]
         cb = math.atan2(0.5 * (o[2] + o[3]) - y, 0.5 * (o[0] + o[1]) - x)
@@ -664,28 +665,33 @@ def _paint_object(world, x, y, th, goal, i, d, buf, base):
         e_t = math.atan((world.obstacle_height - hc) / dd)
         r0, r1 = _row_range(e_b, e_t)
         for r in range(r0, r1 + 1):
-            _paint_rows(buf, base, c + mn, c + mx, r, 0)
+            _paint_rows(img, c + mn, c + mx, r, 0)
 
 
 @njit(cache=True)
-def _render(world, pose, goal, buf, base):
-    """Write the 738 channel labels (-1 = nothing) into buf[base : base + 738], row-major.
+def _render(world, pose, goal, img):
+    """Write the 738 channel labels (-1 = nothing) into ``img`` (738 long), row-major.
 
     Painter's algorithm: objects are painted from the farthest to the nearest (depth = distance to the
-    object's nearest point, ties broken by index), so per pixel the nearest object wins.
+    object's nearest point, ties broken by index), so per pixel the nearest object wins. Obstacles beyond
+    ``obstacle_view_range`` are not drawn.
     """
     for p in range(CAMERA_PIXELS):
-        buf[base + p] = -1
+        img[p] = -1
     x, y, th = pose[0], pose[1], pose[2]
     n = 4 + world.obstacles.shape[0]
+    depth = np.empty(n)  # each object's depth, once (not once per painting round); -1: not drawn
+    for i in range(n):
+        d = _object_depth(world, x, y, i)
+        depth[i] = -1.0 if i >= 4 and d > world.obstacle_view_range else d
     prev_d = _INF
     prev_i = n
     for _ in range(n):
         best_i = -1
         best_d = -1.0
         for i in range(n):
-            d = _object_depth(world, x, y, i)
-            if i >= 4 and d > world.obstacle_view_range:
+            d = depth[i]
+            if d < 0.0:
                 continue
             if d < prev_d or (d == prev_d and i < prev_i):  # not painted yet
                 if best_i < 0 or d > best_d or (d == best_d and i > best_i):
@@ -693,7 +699,7 @@ def _render(world, pose, goal, buf, base):
                     best_d = d
         if best_i < 0:
             break
-        _paint_object(world, x, y, th, goal, best_i, best_d, buf, base)
+        _paint_object(world, x, y, th, goal, best_i, best_d, img)
         prev_d = best_d
         prev_i = best_i
 
@@ -706,7 +712,7 @@ def robot_camera(world, pose, goal, labels):
     5 + goal slot upper part) or -1. Column j looks at azimuth +75 - 3.75 j degrees from the heading
     (column 0 = leftmost, as seen looking forward); row r at elevation (8.5 - r) * 3.75 degrees.
     """
-    _render(world, pose, goal, labels.reshape(CAMERA_PIXELS), 0)
+    _render(world, pose, goal, labels.reshape(CAMERA_PIXELS))
 
 
 @njit(cache=True)
@@ -721,23 +727,28 @@ def robot_observe(world, pose, goal, obs_idx, obs_val):
     n_ch = world.n_channels
     lab = world.obs_size - CAMERA_PIXELS  # labels scratch at the tail of obs_idx
     cnt = lab - n_ch  # per-channel counters just before it
-    _render(world, pose, goal, obs_idx, lab)
+    # Views, so that their indices are provably >= 0: an index into obs_idx itself (and a base offset)
+    # would get Numba's negative-index wrap-around at every access, a third of the counting sort's time.
+    labels = obs_idx[lab:]
+    _render(world, pose, goal, labels)
+    # A counting sort by channel.
+    counts = obs_idx[cnt:lab]
     for c in range(n_ch):
-        obs_idx[cnt + c] = 0
+        counts[c] = 0
     for p in range(CAMERA_PIXELS):
-        c = obs_idx[lab + p]
+        c = labels[p]
         if c >= 0:
-            obs_idx[cnt + c] += 1
+            counts[c] += 1
     total = 0
     for c in range(n_ch):  # counts -> start positions
-        k = obs_idx[cnt + c]
-        obs_idx[cnt + c] = total
+        k = counts[c]
+        counts[c] = total
         total += k
     for p in range(CAMERA_PIXELS):
-        c = obs_idx[lab + p]
+        c = labels[p]
         if c >= 0:
-            pos = obs_idx[cnt + c]
-            obs_idx[cnt + c] = pos + 1
+            pos = counts[c]
+            counts[c] = pos + 1
             obs_idx[pos] = c * CAMERA_PIXELS + p
             obs_val[pos] = 1.0
     for k in range(3):
