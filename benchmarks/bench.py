@@ -252,7 +252,22 @@ def machine_info():
         "numpy": np.__version__,
         "numba": numba.__version__,
         "ferl": ferl.__version__,
+        "commit": source_commit(),
     }
+
+
+def source_commit():
+    """The git commit of this checkout (with "+changes" when the working tree differs), or None."""
+    repo = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True)
+        dirty = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True)  # fmt: skip
+    except OSError:
+        return None
+    if head.returncode != 0:
+        return None
+    return head.stdout.strip() + ("+changes" if dirty.stdout.strip() else "")
 
 
 def run_suite(size="full", labels=tuple(TASKS), methods=METHODS, workers=None, progress=print, startup=True):

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -67,3 +69,52 @@ def test_ab_commits_exports_a_renamed_reference_package(tmp_path):
         assert "from ferl." not in text and "from ferl import" not in text, path
         assert '"ferl/DigitFloor-v0"' not in text, path
     assert any("ferlref/DigitFloor-v0" in text for text in sources.values())
+
+
+def test_bench_records_the_source_commit(bench):
+    commit = bench.machine_info()["commit"]
+    assert commit is None or len(commit.split("+")[0]) == 40
+
+
+def test_profile_engine_copies_the_compiled_engine_and_disassembles_it(tmp_path, capsys, monkeypatch):
+    """``profile_engine.py``'s recording half: the code it saves holds the engine loop's machine code."""
+    sys.path.insert(0, str(BENCHMARKS))
+    try:
+        import profile_engine  # noqa: PLC0415
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    import numpy as np  # noqa: PLC0415
+
+    from ferl.engine.digit_floor import run_digit_floor  # noqa: PLC0415
+
+    code_path = tmp_path / "code.npz"
+    profile_engine.record("gridworld", "nnrl", "float64", episodes=3, repeats=1, code_path=code_path)
+    cres = next(iter(run_digit_floor.overloads.values()))
+    entry = cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name)
+    code = np.load(code_path)
+    regions = [(int(k[5:], 16), code[k]) for k in code.files if k.startswith("code_")]
+    holding = [(start, blob) for start, blob in regions if start <= entry < start + len(blob)]
+    assert len(holding) == 1
+    if shutil.which("objdump") is None:
+        pytest.skip("objdump (binutils) is not installed")
+    start, blob = holding[0]
+    instructions = profile_engine.disassemble(start, blob)
+    assert len(instructions) > 100
+    assert any(address == entry for address, _ in instructions)
+    assert any(text.startswith("vadd") for _, text in instructions)  # the vectorised row loops
+
+    # The report half, on made-up samples: 30 at one instruction of the engine, 10 outside compiled code.
+    hot = instructions[len(instructions) // 2][0]
+    real_run = profile_engine.subprocess.run
+
+    def fake_run(args, **kwargs):
+        if args[0] == "perf":
+            ips = [f"{hot:x}"] * 30 + ["ffffffff81000000"] * 10
+            return subprocess.CompletedProcess(args, 0, stdout="\n".join(ips), stderr="")
+        return real_run(args, **kwargs)
+
+    monkeypatch.setattr(profile_engine.subprocess, "run", fake_run)
+    profile_engine.report("perf.data", code_path, top=3, gap=24)
+    out = capsys.readouterr().out
+    assert "40 samples, 30 (75.0 %) in compiled code" in out
+    assert f"100.0 %  {hot:#x}-{hot:#x}" in out
