@@ -21,7 +21,7 @@ import math
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 
 from ferl.approximators.base import ActionValueFunction, as_sparse
 
@@ -47,14 +47,23 @@ def softplus(z):
     return math.log1p(math.exp(z))
 
 
-@intrinsic
-def _float64_from_bits(typingctx, bits):
-    """The float64 whose IEEE-754 bit pattern is the int64 ``bits``."""
+def _float64_from_bits(bits):
+    """The float64 whose IEEE-754 bit pattern is the int64 ``bits`` (the compiled kernels use the
+    overload below; this Python body serves ``NUMBA_DISABLE_JIT=1``)."""
+    return float(np.int64(bits).view(np.float64))
 
+
+@intrinsic
+def _bitcast_int64_to_float64(typingctx, bits):
     def codegen(context, builder, signature, args):
         return builder.bitcast(args[0], ir.DoubleType())
 
     return types.float64(types.int64), codegen
+
+
+@overload(_float64_from_bits, inline="always", jit_options={"cache": True})
+def _float64_from_bits_compiled(bits):
+    return lambda bits: _bitcast_int64_to_float64(bits)
 
 
 _LN2_HI = 6.93147180369123816490e-01  # ln 2 split so that n * _LN2_HI is exact (fdlibm's constants)
