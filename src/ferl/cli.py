@@ -132,6 +132,11 @@ def _print_summary(summary, out):
         rows.append(("DIVERGED in episode", str(summary["diverged_episode"])))
     wall = summary["wall_seconds"]
     rows.append(("learning time", f"{wall:.2f} s ({summary['total_steps'] / max(wall, 1e-9):,.0f} steps/s)"))
+    if "kernel_load_seconds" in summary:
+        load = summary["kernel_load_seconds"]
+        rows.append(
+            ("compiled kernels loaded in", f"{load:.2f} s (before learning; compiled once, then cached)")
+        )
     rows.append(("data", summary["data_source"]))
     rows.append(("results", str(out)))
     for key, value in rows:

@@ -15,7 +15,7 @@ import ferl  # noqa: F401  (registers ferl/DigitFloor-v0)
 from ferl.agents.sarsa import DivergedError, SarsaLambda
 from ferl.approximators.free_energy import FreeEnergyQ
 from ferl.approximators.neural_net import NeuralNetQ
-from ferl.engine import run
+from ferl.engine import load_kernels, run
 
 HYPER = {"gamma": 0.96, "lam": 0.8, "tau0": 1.0, "tauk": 0.01}
 KEYS = ("episode", "reward", "steps", "tau")
@@ -105,6 +105,23 @@ def test_chunked_equals_single_chunk(case):
     assert_same_records(calls[-1], out_single)
 
 
+@pytest.mark.parametrize("env_id", ["ferl/DigitFloor-v0", "ferl/VisualNavigation-v0"])
+def test_loading_the_kernels_first_changes_nothing(env_id):
+    """``load_kernels`` (what ``train`` calls before timing) runs no episode: the run after it is the same."""
+    if env_id.startswith("ferl/Visual"):
+        model = lambda: NeuralNetQ(738 * 9 + 3, 5, 20, seed=0)  # noqa: E731  (4 goals)
+        make = lambda: SarsaLambda(model(), alpha=0.001, seed=3, **HYPER)  # noqa: E731
+        kwargs = {"max_episode_steps": 50}
+    else:
+        make, kwargs = (lambda: make_agent("nnrl")), {}
+    a, b = make(), make()
+    env_a, env_b = gym.make(env_id, **kwargs), gym.make(env_id, **kwargs)
+    assert load_kernels(a, env_a, seed=4) >= 0.0
+    assert a.episodes_done == 0
+    assert_same_records(run(a, env_a, 4, seed=4), run(b, env_b, 4, seed=4))
+    assert_same_params(a, b)
+
+
 def test_determinism_and_seed_dependence():
     def go(env_seed, agent_seed):
         agent = make_agent("scaled_ferl", seed=agent_seed)
@@ -130,6 +147,25 @@ def test_non_digit_floor_env_falls_back_to_learn(make_toy_env):
     ref = b.learn(make_toy_env(), 5, seed=3)
     assert_same_records(out, as_arrays(ref))
     assert_same_params(a, b)
+
+
+@pytest.mark.parametrize(
+    ("env_id", "n_inputs", "n_actions"),
+    [
+        ("ferl/DigitFloor-v0", 783, 4),
+        ("ferl/DigitFloor-v0", 784, 5),
+        ("ferl/VisualNavigation-v0", 738 * 6 + 3, 5),
+    ],
+)
+def test_a_learner_that_does_not_fit_the_environment_is_refused(env_id, n_inputs, n_actions):
+    """The kernels do not check indices, so a wrong size must be caught before they run, on every path."""
+    agent = SarsaLambda(NeuralNetQ(n_inputs, n_actions, 5, seed=0), alpha=0.001, seed=0, **HYPER)
+    env = gym.make(env_id)  # the robot task's default is 4 goals: 738 * 9 + 3 inputs
+    for call in (lambda: run(agent, env, 1, seed=0), lambda: load_kernels(agent, env, seed=0),
+                 lambda: agent.learn(env, 1, seed=0)):  # fmt: skip
+        with pytest.raises(ValueError, match=f"approximator has {n_inputs} inputs and {n_actions} actions"):
+            call()
+    assert agent.episodes_done == 0
 
 
 @pytest.mark.parametrize("n", [-1, 2.0, True])

@@ -61,11 +61,12 @@ def tiny_configs(episodes=20, methods=("scaled-ferl", "ferl"), seeds=(0, 1), tau
 
 
 def run_files(out):
-    """Every finished run of a sweep directory: run.json (minus wall time), episodes, parameters."""
+    """Every finished run of a sweep directory: run.json (minus the timings), episodes, parameters."""
     runs = {}
     for directory in finished_runs(out):
         summary = json.loads((directory / results.RUN_FILE).read_text())
         summary.pop("wall_seconds")
+        summary.pop("kernel_load_seconds")
         with np.load(directory / results.PARAMS_FILE) as params:
             arrays = {k: params[k] for k in params.files}
         runs[directory.name] = (summary, results.read_episodes(directory / results.EPISODES_FILE), arrays)
@@ -86,8 +87,9 @@ def assert_same_sweep(a, b):
             np.testing.assert_array_equal(par_a[key], par_b[key], err_msg=f"{name}: {key}")
     for out in (a, b):
         assert not list((out / "runs").glob(".tmp-*")), "temporary run directories left behind"
-    table_a = pq.read_table(a / "summary.parquet").drop_columns(["wall_seconds"])
-    table_b = pq.read_table(b / "summary.parquet").drop_columns(["wall_seconds"])
+    timings = ["wall_seconds", "kernel_load_seconds"]
+    table_a = pq.read_table(a / "summary.parquet").drop_columns(timings)
+    table_b = pq.read_table(b / "summary.parquet").drop_columns(timings)
     assert table_a.equals(table_b)
 
 
@@ -305,6 +307,7 @@ def test_summary_matches_run_directories(reference, tmp_path):
             "diverged",
             "diverged_episode",
             "wall_seconds",
+            "kernel_load_seconds",
         ):
             assert row[key] == summary[key], key
     assert {"run_id", "task", "method", "seed", "tau0", "tauk", "alpha", "scale"} <= set(table.column_names)

@@ -48,6 +48,7 @@ def test_run_json_records_everything(small_run):
         "greedy_optimal_fraction",
         "total_steps",
         "wall_seconds",
+        "kernel_load_seconds",
         "data_source",
         "ferl_version",
     ):

@@ -219,6 +219,27 @@ def kernel_params(approximator: ActionValueFunction):
     return p["V"], empty, empty
 
 
+def check_env(approximator: ActionValueFunction, env) -> None:
+    """Raise ``ValueError`` unless ``env``'s flat observations and ``Discrete`` actions fit ``approximator``.
+
+    The kernels do not check their indices (that would cost a test per array access): a learner built for
+    another observation size would read and write outside its arrays instead of failing.
+    """
+    obs_shape = getattr(env.observation_space, "shape", None)
+    n_actions = getattr(env.action_space, "n", None)
+    if obs_shape is None or len(obs_shape) != 1 or n_actions is None:
+        raise ValueError(
+            f"the environment needs a flat observation space and a Discrete action space, got "
+            f"{env.observation_space} and {env.action_space}"
+        )
+    if obs_shape[0] != approximator.n_inputs or int(n_actions) != approximator.n_actions:
+        name = getattr(getattr(env, "spec", None), "id", None) or type(env.unwrapped).__name__
+        raise ValueError(
+            f"the approximator has {approximator.n_inputs} inputs and {approximator.n_actions} actions, but "
+            f"{name} has observations of length {obs_shape[0]} and {int(n_actions)} actions"
+        )
+
+
 class DivergedError(RuntimeError):
     """The TD error or an action value became NaN or infinite."""
 
@@ -302,6 +323,7 @@ class SarsaLambda:
 
         Raises :class:`DivergedError` at the first step whose TD error or action values are NaN/inf.
         """
+        check_env(self.approximator, env)
         episode = self.episodes_done
         tau = self.temperature(episode)
         n_actions = self.approximator.n_actions

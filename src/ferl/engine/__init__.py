@@ -2,9 +2,10 @@
 
 :func:`run` is the entry point: it takes a :class:`ferl.agents.SarsaLambda` and an environment made with
 ``gym.make`` and runs learning episodes in chunks, using the compiled loop of the environment's task when
-there is one and the agent's Python loop otherwise. Both give the same episodes.
+there is one and the agent's Python loop otherwise. Both give the same episodes. :func:`load_kernels` loads
+the compiled loop ahead of a timed run.
 """
 
-from ferl.engine.runner import run
+from ferl.engine.runner import load_kernels, run
 
-__all__ = ["run"]
+__all__ = ["load_kernels", "run"]

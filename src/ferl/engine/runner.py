@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
-from ferl.agents.sarsa import DivergedError, SarsaLambda, kernel_params
+from ferl.agents.sarsa import DivergedError, SarsaLambda, check_env, kernel_params
 from ferl.engine.digit_floor import run_digit_floor
 from ferl.engine.visual_navigation import run_visual_navigation
 from ferl.envs.digit_floor import DigitFloorEnv
@@ -73,6 +75,25 @@ def _compiled_loop(env):
     return None, None
 
 
+def load_kernels(agent: SarsaLambda, env, *, seed=None):
+    """Compile the compiled episode loop for this learner and environment, or load it from Numba's cache,
+    without running an episode; returns the seconds it took (0 for environments without one).
+
+    The first ``run`` in a process does this anyway; calling it first keeps that time (about a second from
+    the cache, tens of seconds cold) out of a timing of the learning. The loop is called for zero episodes,
+    after ``env.reset(seed=seed)`` (the environment's arrays exist only after a reset): pass the ``seed``
+    that the following ``run`` gets, whose own first reset then starts from the same state.
+    """
+    run_chunk, default_steps = _compiled_loop(env)
+    if run_chunk is None:
+        return 0.0
+    check_env(agent.approximator, env)
+    start = time.perf_counter()
+    env.reset(seed=seed)
+    run_chunk(agent, env, agent.episodes_done, 0, False, _max_steps(env, default_steps))
+    return time.perf_counter() - start
+
+
 def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=None):
     """Learn for ``n_episodes`` episodes; returns per-episode arrays (``episode``, ``reward``, ``steps``,
     ``tau``, and for the robot task ``goal``, ``start_area`` and ``collisions``).
@@ -84,6 +105,7 @@ def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=
     if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 0:
         raise ValueError(f"n_episodes must be an integer >= 0, got {n_episodes!r}")
     run_chunk, default_steps = _compiled_loop(env)
+    check_env(agent.approximator, env)
     if run_chunk is None:
         out = agent.learn(env, n_episodes, seed=seed)
         return {k: np.array([r[k] for r in out]) for k in RECORD_KEYS}

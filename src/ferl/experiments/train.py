@@ -18,6 +18,7 @@ from ferl.analysis.robot_outcome import failed_pairs
 from ferl.analysis.robot_trajectories import policy_success, trajectory_table
 from ferl.approximators.free_energy import FreeEnergyQ
 from ferl.approximators.neural_net import NeuralNetQ
+from ferl.engine import load_kernels
 from ferl.engine import run as run_engine
 from ferl.experiments import results
 from ferl.experiments.config import RunConfig, derive_seeds
@@ -99,6 +100,7 @@ def train(config: RunConfig, out_dir=None, *, on_progress=None, chunk=500):
     directory = results.start_run_dir(out_dir) if out_dir is not None else None
     env, agent, env_seed = make_agent(config)
     diverged_at = None
+    load_seconds = load_kernels(agent, env, seed=env_seed)  # kept out of the learning time
     start = time.perf_counter()
     try:
         records = run_engine(agent, env, config.episodes, seed=env_seed, chunk=chunk, on_chunk=on_progress)
@@ -110,6 +112,7 @@ def train(config: RunConfig, out_dir=None, *, on_progress=None, chunk=500):
     wall = time.perf_counter() - start
     extra = {
         "wall_seconds": wall,
+        "kernel_load_seconds": load_seconds,
         "diverged": diverged_at is not None,
         "diverged_episode": diverged_at,
         "data_source": getattr(env.unwrapped, "data_source", "simulation"),
