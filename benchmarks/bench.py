@@ -336,13 +336,19 @@ def _measure(label, method, episodes, numpy_steps, repeats, aggregate, pool, bar
     """One row of the table: every measurement but the start-up times.
 
     The one-core timings (engine float64, float32, NumPy) alternate in ``repeats`` rounds and the best of
-    each is kept, so that a slow phase of a shared machine does not fall on one of them only.
+    each is kept, so that a slow phase of a shared machine does not fall on one of them only. The ratios
+    of each round (timings a second or two apart) are kept too: their spread shows how much the machine
+    drifted.
     """
     f64 = f32 = ref = None
+    vs_numpy_rounds, f32_rounds = [], []
     for _ in range(repeats):
-        f64 = _faster(f64, engine_rate(label, method, episodes))
-        f32 = _faster(f32, engine_rate(label, method, episodes, dtype="float32"))
-        ref = _faster(ref, numpy_rate(label, method, numpy_steps))
+        a = engine_rate(label, method, episodes)
+        b = engine_rate(label, method, episodes, dtype="float32")
+        c = numpy_rate(label, method, numpy_steps)
+        vs_numpy_rounds.append(a["steps_per_second"] / c["steps_per_second"])
+        f32_rounds.append(b["steps_per_second"] / a["steps_per_second"])
+        f64, f32, ref = _faster(f64, a), _faster(f32, b), _faster(ref, c)
     check = check_same_episodes(label, method, n_steps=min(CHECK_STEPS, 10 * numpy_steps))
     agg = aggregate_rate(pool, barriers, workers, label, method, *aggregate)
     one_core_cpu_rate = f64["steps"] / f64["cpu_seconds"]
@@ -354,6 +360,8 @@ def _measure(label, method, episodes, numpy_steps, repeats, aggregate, pool, bar
         "numpy": ref,
         "speedup_vs_numpy": f64["steps_per_second"] / ref["steps_per_second"],
         "float32_speedup": f32["steps_per_second"] / f64["steps_per_second"],
+        "speedup_vs_numpy_per_round": vs_numpy_rounds,
+        "float32_speedup_per_round": f32_rounds,
         "aggregate": agg,
         "aggregate_scaling": agg["steps_per_second"] / agg["one_core_steps_per_second"],
         "aggregate_cpu_scaling": agg["steps_per_cpu_second"] / one_core_cpu_rate,
@@ -370,11 +378,19 @@ def _startup_rows(rows, labels, methods, more):
     return [times[r["task"], r["method"]] for r in rows]
 
 
+def _spread(row, key, fmt):
+    """`` (lo-hi)``: the range of a ratio over the rounds, when there was more than one."""
+    values = row.get(key, [])
+    if len(values) < 2:
+        return ""
+    return f" ({fmt.format(min(values))}-{fmt.format(max(values))})"
+
+
 def print_table(result, console=None):
     from rich.console import Console
     from rich.table import Table
 
-    console = console or Console(width=max(Console().width, 176))  # the table is wide; so is a log file
+    console = console or Console(width=max(Console().width, 210))  # the table is wide; so is a log file
     m = result["machine"]
     table = Table(title=f"ferl engine on {m['cpu']} ({m['cores']} cores), numba {m['numba']}")
     columns = (
@@ -392,9 +408,9 @@ def print_table(result, console=None):
             f"{r['engine']['steps_per_second']:,.0f}",
             f"{r['engine']['us_per_step']:.2f}",
             f"{r['engine_float32']['steps_per_second']:,.0f}",
-            f"{r['float32_speedup']:.2f}",
+            f"{r['float32_speedup']:.2f}" + _spread(r, "float32_speedup_per_round", "{:.2f}"),
             f"{r['numpy']['steps_per_second']:,.0f}",
-            f"{r['speedup_vs_numpy']:.0f}x",
+            f"{r['speedup_vs_numpy']:.0f}x" + _spread(r, "speedup_vs_numpy_per_round", "{:.0f}"),
             f"{r['aggregate']['steps_per_second']:,.0f}",
             f"{r['aggregate_scaling']:.2f}",
             f"{r['aggregate_cpu_scaling']:.2f}",
