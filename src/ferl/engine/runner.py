@@ -88,8 +88,8 @@ def load_kernels(agent: SarsaLambda, env, *, seed=None):
     if run_chunk is None:
         return 0.0
     check_env(agent.approximator, env)
-    start = time.perf_counter()
     env.reset(seed=seed)
+    start = time.perf_counter()
     run_chunk(agent, env, agent.episodes_done, 0, False, _max_steps(env, default_steps))
     return time.perf_counter() - start
 
