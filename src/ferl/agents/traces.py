@@ -124,6 +124,12 @@ def make_traces(params: dict[str, np.ndarray]) -> Traces:
     )
 
 
+@kernel(inline="always")
+def _row(i):
+    """A row index as unsigned: Numba then skips the wrap-around code of negative indices."""
+    return np.uint64(i)
+
+
 # Element-wise helpers for the small dense traces, written out per rank: a reshape to 1-d costs a call.
 @kernel(inline="always")
 def _axpy1(y, a, x):
@@ -187,12 +193,12 @@ def input_sums(tr, idx, val, nnz):
         n_binary += 1
     n = 0
     while n + 4 <= n_binary:
-        i0, i1, i2, i3 = idx[n], idx[n + 1], idx[n + 2], idx[n + 3]
+        i0, i1, i2, i3 = _row(idx[n]), _row(idx[n + 1]), _row(idx[n + 2]), _row(idx[n + 3])
         for k in range(width2):
             sums[k] += (layer[i0, k] + layer[i1, k]) + (layer[i2, k] + layer[i3, k])
         n += 4
     while n < nnz:
-        i = idx[n]
+        i = _row(idx[n])
         s = val[n]
         for k in range(width2):
             sums[k] += layer[i, k] * s  # exact for s = 1
@@ -217,7 +223,7 @@ def add_input_gradient(tr, idx, val, nnz):
         step[width + k] *= inv_c
         step[k] = -(beta * step[width + k])
     for n in range(nnz):
-        i = idx[n]
+        i = _row(idx[n])
         s = val[n]
         if not tr.touched[i]:
             tr.touched[i] = True
@@ -252,7 +258,7 @@ def fold(tr, reset):
     layer = tr.layer
     width = layer.shape[1] // 2
     for n in range(tr.n_touched[0]):
-        i = tr.touched_rows[n]
+        i = _row(tr.touched_rows[n])
         if reset:
             for k in range(width):
                 layer[i, k] += beta * layer[i, width + k]
