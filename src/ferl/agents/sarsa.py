@@ -20,8 +20,9 @@ import numpy as np
 
 from ferl.agents import traces as tr_
 from ferl.approximators.base import ActionValueFunction, as_sparse
-from ferl.approximators.free_energy import fe_action_value, fe_value_and_hidden, kernel, sigmoid
+from ferl.approximators.free_energy import fe_action_value, fe_value_and_hidden, sigmoid
 from ferl.approximators.neural_net import nn_action_value
+from ferl.compiled import kernel
 
 FREE_ENERGY = 0
 NEURAL_NET = 1

@@ -42,7 +42,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ferl.approximators.free_energy import kernel
+from ferl.compiled import kernel
 
 #: c is folded back to 1 when it falls below this: the smaller, the rarer the folds but the larger the
 #: cancellation in W - beta*E_hat. At 1e-3 (about every 26 steps with gamma*lambda = 0.768) the lazy and

@@ -20,23 +20,11 @@ import math
 
 import numpy as np
 from llvmlite import ir
-from numba import njit, types
+from numba import types
 from numba.extending import intrinsic, overload
 
 from ferl.approximators.base import ActionValueFunction, as_sparse
-
-
-def kernel(fn=None, *, inline="never"):
-    """Compile a learning kernel: ``njit(cache=True)`` with Numba's reference counting off (``_nrt=False``).
-
-    The kernels only read and write arrays that their callers allocate. With Numba's runtime on, every array
-    argument (each field of a ``Traces`` tuple too) is increfed and decrefed with an atomic instruction at
-    each call and view that the refcount pruning cannot prove redundant: over a hundred per learning step,
-    a fifth of its time. Off, a kernel cannot allocate an array (Numba refuses to compile one that does).
-    Use as ``@kernel`` or ``@kernel(inline="always")``.
-    """
-    compile_ = njit(cache=True, inline=inline, _nrt=False)
-    return compile_ if fn is None else compile_(fn)
+from ferl.compiled import kernel
 
 
 @kernel(inline="always")

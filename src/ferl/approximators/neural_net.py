@@ -13,7 +13,8 @@ import math
 import numpy as np
 
 from ferl.approximators.base import ActionValueFunction, as_sparse
-from ferl.approximators.free_energy import kernel, sigmoid
+from ferl.approximators.free_energy import sigmoid
+from ferl.compiled import kernel
 
 
 @kernel

@@ -12,7 +12,7 @@ import math
 
 from ferl.agents import traces as tr_
 from ferl.agents.sarsa import sarsa_step, select_action
-from ferl.approximators.free_energy import kernel
+from ferl.compiled import kernel
 from ferl.envs.digit_floor import START_DIGIT, draw_episode_images, floor_step
 
 

@@ -2,7 +2,8 @@
 
 This module holds the parameters (:class:`RobotWorldConfig`), their compiled form (:class:`World`, a
 ``NamedTuple`` of plain numpy arrays and numbers that Numba functions accept), and the dynamics as
-``@njit(cache=True)`` functions. The Gymnasium wrapper (:mod:`ferl.envs.visual_navigation`) and the
+``@njit(cache=True)`` functions (those that take views, the camera's, as ``ferl.compiled.kernel``: without
+reference counting). The Gymnasium wrapper (:mod:`ferl.envs.visual_navigation`) and the
 compiled learning engine call the same kernels, so there is exactly one implementation of the physics.
 The module does not import Gymnasium.
 
@@ -33,6 +34,8 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+from ferl.compiled import kernel
 
 # --- Paper facts (section 2.5): fixed, not parameters -------------------------------------------------
 
@@ -578,7 +581,7 @@ def robot_proximity(world, pose, out):
         out[k] = _proximity_value(world, pose, k)
 
 
-@njit(cache=True)
+@kernel
 def _object_depth(world, x, y, i):
     """Distance from (x, y) to the nearest point of object i (0..3 landmarks, then obstacles)."""
     if i < 4:
@@ -611,7 +614,7 @@ def _row_range(lo, hi):
     return r0, r1
 
 
-@njit(cache=True)
+@kernel
 def _paint_rows(img, lo, hi, row, label):
     """Paint one row over the azimuth interval (lo, hi), also its copies shifted by 2 pi."""
     line = img[row * CAMERA_COLUMNS : (row + 1) * CAMERA_COLUMNS]
@@ -628,7 +631,7 @@ def _paint_rows(img, lo, hi, row, label):
             line[j] = label
 
 
-@njit(cache=True)
+@kernel
 def _paint_object(world, x, y, th, goal, i, d, img):
     hc = world.camera_height
     dd = max(d, 1e-9)
@@ -668,9 +671,10 @@ def _paint_object(world, x, y, th, goal, i, d, img):
             _paint_rows(img, c + mn, c + mx, r, 0)
 
 
-@njit(cache=True)
-def _render(world, pose, goal, img):
-    """Write the 738 channel labels (-1 = nothing) into ``img`` (738 long), row-major.
+@kernel
+def _render(world, pose, goal, img, depth):
+    """Write the 738 channel labels (-1 = nothing) into ``img`` (738 long), row-major; ``depth`` is scratch
+    of at least 4 + (number of obstacles) float64.
 
     Painter's algorithm: objects are painted from the farthest to the nearest (depth = distance to the
     object's nearest point, ties broken by index), so per pixel the nearest object wins. Obstacles beyond
@@ -680,7 +684,7 @@ def _render(world, pose, goal, img):
         img[p] = -1
     x, y, th = pose[0], pose[1], pose[2]
     n = 4 + world.obstacles.shape[0]
-    depth = np.empty(n)  # each object's depth, once (not once per painting round); -1: not drawn
+    # Each object's depth, once (not once per painting round); -1: not drawn.
     for i in range(n):
         d = _object_depth(world, x, y, i)
         depth[i] = -1.0 if i >= 4 and d > world.obstacle_view_range else d
@@ -712,10 +716,10 @@ def robot_camera(world, pose, goal, labels):
     5 + goal slot upper part) or -1. Column j looks at azimuth +75 - 3.75 j degrees from the heading
     (column 0 = leftmost, as seen looking forward); row r at elevation (8.5 - r) * 3.75 degrees.
     """
-    _render(world, pose, goal, labels.reshape(CAMERA_PIXELS))
+    _render(world, pose, goal, labels.reshape(CAMERA_PIXELS), np.empty(4 + world.obstacles.shape[0]))
 
 
-@njit(cache=True)
+@kernel
 def robot_observe(world, pose, goal, obs_idx, obs_val):
     """Write the sparse observation: indices (int64) and values (float64) of the nonzero entries of the
     full observation vector, in increasing index order; return their number ``nnz``.
@@ -730,7 +734,9 @@ def robot_observe(world, pose, goal, obs_idx, obs_val):
     # Views, so that their indices are provably >= 0: an index into obs_idx itself (and a base offset)
     # would get Numba's negative-index wrap-around at every access, a third of the counting sort's time.
     labels = obs_idx[lab:]
-    _render(world, pose, goal, labels)
+    # The objects' depths go to the tail of obs_val, which the rest of this function does not reach (the
+    # observation has at most 741 entries): a kernel without Numba's reference counting cannot allocate.
+    _render(world, pose, goal, labels, obs_val[obs_val.shape[0] - 4 - world.obstacles.shape[0] :])
     # A counting sort by channel.
     counts = obs_idx[cnt:lab]
     for c in range(n_ch):
