@@ -378,6 +378,7 @@ def test_kernel_stream_is_numpys():
         ({"obstacles": ((1.2, 0.0, 0.3),)}, "obstacles"),
         ({"obstacles": ((0.0, 0.0, -0.3),)}, "obstacles"),
         ({"obstacles": ((0.0, -0.85, 0.1),)}, "obstacles"),  # on the S starting area
+        ({"obstacles": ((0.0, 0.0, 0.01),) * 257}, "obstacles"),  # more than MAX_OBSTACLES
         ({"proximity_range": float("nan")}, "proximity_range"),
         ({"landmark_height": 0.2}, "landmark_height"),
     ],

@@ -63,6 +63,10 @@ CAMERA_ROWS = 18
 CAMERA_COLUMNS = 41
 CAMERA_PIXELS = CAMERA_ROWS * CAMERA_COLUMNS  # 738
 PIXEL_DEG = 3.75
+#: The camera keeps each object's depth in the scratch tail of the observation buffer (robot_observe) and
+#: paints the objects by a farthest-first search that grows with their number squared; 256 is far above any
+#: arena here (the paper's has 4 obstacles) and keeps that tail clear of the observation.
+MAX_OBSTACLES = 256
 """Angular pitch of the camera pixels (horizontally and vertically), degrees."""
 
 PROXIMITY_ANGLES_DEG = (-30.0, 0.0, 30.0)
@@ -213,6 +217,8 @@ class RobotWorldConfig:
             raise ValueError(
                 f"obstacles must be a sequence of (x, y, side) triples, got {self.obstacles!r}"
             ) from None
+        if len(obstacles) > MAX_OBSTACLES:
+            raise ValueError(f"at most {MAX_OBSTACLES} obstacles, got {len(obstacles)}")
         for ob in obstacles:
             if len(ob) != 3 or not all(math.isfinite(v) for v in ob):
                 raise ValueError(f"obstacles must hold finite (x, y, side) triples, got {ob!r}")
