@@ -14,6 +14,11 @@ example, the gradient add of ``ferl.agents.traces.add_input_gradient`` is the lo
 stores into the layer rows, the fold multiplies one half of a row by beta and adds it to the other, and
 ``exp_neg`` is the long chain of multiplies and broadcast adds (benchmarks/README.md has a worked example).
 
+Each range is named after the kernel whose code it lies in (the nearest compiled kernel entry before it,
+with the dtype of that specialisation; kernels inlined into another are part of its code). With
+``--dtype both`` the process learns in float64 and float32 by turns, so one recording compares the two
+dtypes part by part under the same machine conditions.
+
 ``-e cpu-clock`` is a software timer, so this works on virtual machines without hardware counters. Needs
 ``perf`` and ``objdump`` (binutils) on the PATH. Not part of the test run.
 """
@@ -45,22 +50,53 @@ def anonymous_code_mappings():
     return regions
 
 
+def kernel_entries():
+    """{entry address: "name (dtype)"} of every compiled specialisation of ferl's kernels in this process.
+
+    The report names each hot address range after the nearest kernel entry before it (an inlined kernel is
+    part of its caller's code, so a range is named after the kernel it was inlined into)."""
+    import importlib
+
+    from numba.core.registry import CPUDispatcher
+
+    entries = {}
+    modules = ["ferl.agents.traces", "ferl.agents.sarsa", "ferl.approximators.free_energy",
+               "ferl.approximators.neural_net", "ferl.engine.digit_floor", "ferl.engine.visual_navigation",
+               "ferl.envs.digit_floor", "ferl.envs.robot_world"]  # fmt: skip
+    for name in modules:
+        module = importlib.import_module(name)
+        for attr, value in vars(module).items():
+            if not isinstance(value, CPUDispatcher) or value.__module__ != name:
+                continue
+            for signature, cres in value.overloads.items():
+                dtype = "float32" if "float32" in str(signature) else "float64"
+                address = cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name)
+                entries[address] = f"{attr} ({dtype})"
+    return entries
+
+
 def record(task, method, dtype, episodes, repeats, code_path):
+    """Learn in this process (``dtype`` "both": float64 and float32 by turns, so that one recording
+    compares them under the same machine conditions), then save the compiled code and the kernel entries."""
     import ctypes
 
     from ferl.experiments.benchmark import benchmark_engine
 
     env_kwargs = {"n_goals": 4} if task == "robot" else None
-    benchmark_engine(task, method, 1, dtype=dtype, env_kwargs=env_kwargs)  # compile or load the cache
-    for _ in range(repeats):
-        row = benchmark_engine(task, method, episodes, dtype=dtype, env_kwargs=env_kwargs)
-        print(
-            f"{task} {method} {dtype}: {row['us_per_step']:.2f} us/step over {row['steps']} steps", flush=True
-        )
+    dtypes = ["float64", "float32"] if dtype == "both" else [dtype]
+    for dt in dtypes:
+        benchmark_engine(task, method, 1, dtype=dt, env_kwargs=env_kwargs)  # compile or load the cache
+    for r in range(repeats):
+        for dt in dtypes if r % 2 == 0 else dtypes[::-1]:
+            row = benchmark_engine(task, method, episodes, dtype=dt, env_kwargs=env_kwargs)
+            us, steps = row["us_per_step"], row["steps"]
+            print(f"{task} {method} {dt}: {us:.2f} us/step over {steps} steps", flush=True)
     regions = anonymous_code_mappings()
     blobs = {f"code_{start:x}": np.frombuffer(ctypes.string_at(start, end - start), dtype=np.uint8)
              for start, end in regions}  # fmt: skip
-    np.savez(code_path, pid=os.getpid(), **blobs)
+    entries = kernel_entries()
+    np.savez(code_path, pid=os.getpid(), entry_addresses=np.array(list(entries), dtype=np.uint64),
+             entry_names=np.array(list(entries.values())), **blobs)  # fmt: skip
     print(f"wrote {len(regions)} code regions ({sum(e - s for s, e in regions) // 1024} KB) to {code_path}")
 
 
@@ -107,12 +143,19 @@ def report(perf_data, code_path, top, gap):
             current.append((address, text, hits))
         clusters.append(current)
     ranked = sorted(clusters, key=lambda c: -sum(h for _, _, h in c))
+    entries = []  # recordings made before the entries were saved have none
+    if "entry_names" in code.files:
+        entries = sorted(zip(code["entry_addresses"].tolist(), code["entry_names"].tolist(), strict=True))
     for cluster in ranked[:top]:
         hot = [row for row in cluster if row[2]]
         if not hot:
             break
         share = 100 * sum(h for _, _, h in cluster) / n_code
-        print(f"\n{share:5.1f} %  {hot[0][0]:#x}-{hot[-1][0]:#x}  ({len(hot)} instructions with samples)")
+        start = cluster[0][0]  # a cluster lies in one region, which starts at or before its first address
+        region = max(s for s, _ in regions if s <= start)
+        name = next((n for a, n in reversed(entries) if region <= a <= hot[0][0]), "?")
+        first, last = hot[0][0], hot[-1][0]
+        print(f"\n{share:5.1f} %  {first:#x}-{last:#x}  in {name}  ({len(hot)} instructions with samples)")
         for address, text, hits in sorted(hot, key=lambda r: -r[2])[:8]:
             print(f"   {100 * hits / n_code:5.2f} %  {address:#x}  {text}")
 
@@ -121,7 +164,8 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("task", nargs="?", choices=["gridworld", "robot"], default="gridworld")
     parser.add_argument("method", nargs="?", choices=["scaled-ferl", "ferl", "nnrl"], default="scaled-ferl")
-    parser.add_argument("--dtype", choices=["float64", "float32"], default="float64")
+    parser.add_argument("--dtype", choices=["float64", "float32", "both"], default="float64",
+                        help="both: float64 and float32 by turns in one recording")  # fmt: skip
     parser.add_argument("--episodes", type=int, default=None, help="per repeat (default 10000; robot 20)")
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--code", default=None, help="code dump (default: perf.data.code.npz)")

@@ -88,7 +88,7 @@ def test_profile_engine_copies_the_compiled_engine_and_disassembles_it(tmp_path,
     from ferl.engine.digit_floor import run_digit_floor  # noqa: PLC0415
 
     code_path = tmp_path / "code.npz"
-    profile_engine.record("gridworld", "nnrl", "float64", episodes=3, repeats=1, code_path=code_path)
+    profile_engine.record("gridworld", "nnrl", "both", episodes=3, repeats=2, code_path=code_path)
     cres = next(iter(run_digit_floor.overloads.values()))
     entry = cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name)
     code = np.load(code_path)
@@ -102,9 +102,11 @@ def test_profile_engine_copies_the_compiled_engine_and_disassembles_it(tmp_path,
     assert len(instructions) > 100
     assert any(address == entry for address, _ in instructions)
     assert any(text.startswith("vadd") for _, text in instructions)  # the vectorised row loops
+    names = set(code["entry_names"].tolist())
+    assert {"run_digit_floor (float64)", "run_digit_floor (float32)"} <= names  # "both" ran both dtypes
 
     # The report half, on made-up samples: 30 at one instruction of the engine, 10 outside compiled code.
-    hot = instructions[len(instructions) // 2][0]
+    hot = entry  # the engine loop's first instruction, so the range is named after it
     real_run = profile_engine.subprocess.run
 
     def fake_run(args, **kwargs):
@@ -117,4 +119,4 @@ def test_profile_engine_copies_the_compiled_engine_and_disassembles_it(tmp_path,
     profile_engine.report("perf.data", code_path, top=3, gap=24)
     out = capsys.readouterr().out
     assert "40 samples, 30 (75.0 %) in compiled code" in out
-    assert f"100.0 %  {hot:#x}-{hot:#x}" in out
+    assert f"100.0 %  {hot:#x}-{hot:#x}  in run_digit_floor (float" in out
