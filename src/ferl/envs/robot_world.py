@@ -63,10 +63,6 @@ CAMERA_ROWS = 18
 CAMERA_COLUMNS = 41
 CAMERA_PIXELS = CAMERA_ROWS * CAMERA_COLUMNS  # 738
 PIXEL_DEG = 3.75
-#: The camera keeps each object's depth in the scratch tail of the observation buffer (robot_observe) and
-#: paints the objects by a farthest-first search that grows with their number squared; 256 is far above any
-#: arena here (the paper's has 4 obstacles) and keeps that tail clear of the observation.
-MAX_OBSTACLES = 256
 """Angular pitch of the camera pixels (horizontally and vertically), degrees."""
 
 PROXIMITY_ANGLES_DEG = (-30.0, 0.0, 30.0)
@@ -86,6 +82,12 @@ DEFAULT_OBSTACLES = (
     (-0.55, 0.55, 0.3),
 )
 """Default obstacles as (centre x, centre y, side) in metres: four square blocks on the diagonals."""
+
+MAX_OBSTACLES = 256
+"""The most obstacles a world may have. The camera keeps each object's depth in the scratch tail of the
+observation buffer (``robot_observe``) and paints the objects by a farthest-first search that grows with
+their number squared; 256 is far above any arena here (the paper's has 4) and keeps that tail clear of the
+observation."""
 
 
 # --- Parameters --------------------------------------------------------------------------------------
