@@ -589,6 +589,12 @@ def robot_proximity(world, pose, out):
         out[k] = _proximity_value(world, pose, k)
 
 
+@kernel(inline="always")
+def _n_objects(world):
+    """How many objects the camera sees: 4 landmarks, then the obstacles (as ``_object_depth`` counts)."""
+    return 4 + world.obstacles.shape[0]
+
+
 @kernel
 def _object_depth(world, x, y, i):
     """Distance from (x, y) to the nearest point of object i (0..3 landmarks, then obstacles)."""
@@ -682,7 +688,7 @@ def _paint_object(world, x, y, th, goal, i, d, img):
 @kernel
 def _render(world, pose, goal, img, depth):
     """Write the 738 channel labels (-1 = nothing) into ``img`` (738 long), row-major; ``depth`` is scratch
-    of at least 4 + (number of obstacles) float64.
+    of at least ``_n_objects(world)`` float64.
 
     Painter's algorithm: objects are painted from the farthest to the nearest (depth = distance to the
     object's nearest point, ties broken by index), so per pixel the nearest object wins. Obstacles beyond
@@ -691,7 +697,7 @@ def _render(world, pose, goal, img, depth):
     for p in range(CAMERA_PIXELS):
         img[p] = -1
     x, y, th = pose[0], pose[1], pose[2]
-    n = 4 + world.obstacles.shape[0]
+    n = _n_objects(world)
     # Each object's depth, once (not once per painting round); -1: not drawn.
     for i in range(n):
         d = _object_depth(world, x, y, i)
@@ -724,7 +730,7 @@ def robot_camera(world, pose, goal, labels):
     5 + goal slot upper part) or -1. Column j looks at azimuth +75 - 3.75 j degrees from the heading
     (column 0 = leftmost, as seen looking forward); row r at elevation (8.5 - r) * 3.75 degrees.
     """
-    _render(world, pose, goal, labels.reshape(CAMERA_PIXELS), np.empty(4 + world.obstacles.shape[0]))
+    _render(world, pose, goal, labels.reshape(CAMERA_PIXELS), np.empty(_n_objects(world)))
 
 
 @kernel
@@ -744,7 +750,7 @@ def robot_observe(world, pose, goal, obs_idx, obs_val):
     labels = obs_idx[lab:]
     # The objects' depths go to the tail of obs_val, which the rest of this function does not reach (the
     # observation has at most 741 entries): a kernel without Numba's reference counting cannot allocate.
-    _render(world, pose, goal, labels, obs_val[obs_val.shape[0] - 4 - world.obstacles.shape[0] :])
+    _render(world, pose, goal, labels, obs_val[obs_val.shape[0] - _n_objects(world) :])
     # A counting sort by channel.
     counts = obs_idx[cnt:lab]
     for c in range(n_ch):
