@@ -55,18 +55,13 @@ def kernel_entries():
 
     The report names each hot address range after the nearest kernel entry before it (an inlined kernel is
     part of its caller's code, so a range is named after the kernel it was inlined into)."""
-    import importlib
-
     from numba.core.registry import CPUDispatcher
 
     entries = {}
-    modules = ["ferl.agents.traces", "ferl.agents.sarsa", "ferl.approximators.free_energy",
-               "ferl.approximators.neural_net", "ferl.engine.digit_floor", "ferl.engine.visual_navigation",
-               "ferl.envs.digit_floor", "ferl.envs.robot_world"]  # fmt: skip
-    for name in modules:
-        module = importlib.import_module(name)
+    modules = [m for name, m in list(sys.modules.items()) if name == "ferl" or name.startswith("ferl.")]
+    for module in modules:  # every module that learning loaded; only a loaded kernel can have run
         for attr, value in vars(module).items():
-            if not isinstance(value, CPUDispatcher) or value.__module__ != name:
+            if not isinstance(value, CPUDispatcher) or value.__module__ != module.__name__:
                 continue
             for signature, cres in value.overloads.items():
                 dtype = "float32" if "float32" in str(signature) else "float64"
@@ -129,7 +124,7 @@ def report(perf_data, code_path, top, gap):
     in_code = Counter(ip for ip in ips if any(s <= ip < s + len(c) for s, c in regions))
     n_code = sum(in_code.values())
     print(f"{len(ips)} samples, {n_code} ({100 * n_code / max(len(ips), 1):.1f} %) in compiled code")
-    clusters = []
+    clusters = []  # (start of the code region, [(address, instruction, samples)])
     for start, blob in regions:
         if not any(start <= ip < start + len(blob) for ip in in_code):
             continue
@@ -137,22 +132,20 @@ def report(perf_data, code_path, top, gap):
         for address, text in disassemble(start, blob):
             hits = in_code.get(address, 0)
             if hits and cold >= gap and current:
-                clusters.append(current)
+                clusters.append((start, current))
                 current = []
             cold = 0 if hits else cold + 1
             current.append((address, text, hits))
-        clusters.append(current)
-    ranked = sorted(clusters, key=lambda c: -sum(h for _, _, h in c))
+        clusters.append((start, current))
+    ranked = sorted(clusters, key=lambda c: -sum(h for _, _, h in c[1]))
     entries = []  # recordings made before the entries were saved have none
     if "entry_names" in code.files:
         entries = sorted(zip(code["entry_addresses"].tolist(), code["entry_names"].tolist(), strict=True))
-    for cluster in ranked[:top]:
+    for region, cluster in ranked[:top]:
         hot = [row for row in cluster if row[2]]
         if not hot:
             break
         share = 100 * sum(h for _, _, h in cluster) / n_code
-        start = cluster[0][0]  # a cluster lies in one region, which starts at or before its first address
-        region = max(s for s, _ in regions if s <= start)
         name = next((n for a, n in reversed(entries) if region <= a <= hot[0][0]), "?")
         first, last = hot[0][0], hot[-1][0]
         print(f"\n{share:5.1f} %  {first:#x}-{last:#x}  in {name}  ({len(hot)} instructions with samples)")
