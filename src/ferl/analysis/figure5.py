@@ -75,7 +75,8 @@ def plot_figure5(panels, gamma, path):
     x = np.arange(len(path_digits))
     offsets = dict(zip(ACTION_TYPES, (-0.18, -0.06, 0.06, 0.18), strict=True))
     with matplotlib.rc_context(STYLE):
-        fig = Figure(figsize=(4.8 * len(panels), 4.4), layout="constrained")
+        wide = len(panels) > 1  # one panel (a quick study) is too narrow for the title and legend on a line
+        fig = Figure(figsize=(4.8 * len(panels) if wide else 6.4, 4.4 if wide else 4.9), layout="constrained")
         axes = fig.subplots(1, len(panels), sharey=True, squeeze=False)[0]
         for ax, (schedule, n_runs, stats) in zip(axes, panels, strict=True):
             for kind in ACTION_TYPES:
@@ -117,8 +118,9 @@ def plot_figure5(panels, gamma, path):
         handles, labels = axes[0].get_legend_handles_labels()
         handles.append(matplotlib.lines.Line2D([], [], color="gray", ls="--"))
         labels.append("optimal Q-value of the type")
-        fig.legend(handles, labels, loc="outside lower center", ncol=5, frameon=False)
-        fig.suptitle("Figure 5: learned Q-values, mean ± std over images and runs; dashed: optimal values")
+        fig.legend(handles, labels, loc="outside lower center", ncol=5 if wide else 2, frameon=False)
+        title = "Figure 5: learned Q-values, mean ± std over images and runs; dashed: optimal values"
+        fig.suptitle(title if wide else title.replace("; ", ";\n"))
         fig.savefig(path, dpi=DPI)
     return path
 
