@@ -95,8 +95,20 @@ def record(task, method, dtype, episodes, repeats, code_path):
     print(f"wrote {len(regions)} code regions ({sum(e - s for s, e in regions) // 1024} KB) to {code_path}")
 
 
-def disassemble(start, code):
-    """[(address, instruction text)] of the raw x86-64 bytes ``code`` loaded at ``start``."""
+def disassemble(start, code, entries=()):
+    """[(address, instruction text)] of the raw x86-64 bytes ``code`` loaded at ``start``.
+
+    objdump decodes linearly, so constant pools or padding between functions can leave it out of step with
+    the instruction boundaries for a while. The sweep is therefore restarted at every known function entry
+    address in ``entries`` that lies inside the code (each segment is decoded on its own)."""
+    cuts = sorted({0, len(code), *(a - start for a in entries if 0 < a - start < len(code))})
+    rows = []
+    for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
+        rows.extend(_objdump(start + lo, code[lo:hi]))
+    return rows
+
+
+def _objdump(start, code):
     tmp = f"/tmp/ferl-profile-{os.getpid()}.bin"
     code.tofile(tmp)
     try:
@@ -124,12 +136,15 @@ def report(perf_data, code_path, top, gap):
     in_code = Counter(ip for ip in ips if any(s <= ip < s + len(c) for s, c in regions))
     n_code = sum(in_code.values())
     print(f"{len(ips)} samples, {n_code} ({100 * n_code / max(len(ips), 1):.1f} %) in compiled code")
+    entries = []  # recordings made before the entries were saved have none
+    if "entry_names" in code.files:
+        entries = sorted(zip(code["entry_addresses"].tolist(), code["entry_names"].tolist(), strict=True))
     clusters = []  # (start of the code region, [(address, instruction, samples)])
     for start, blob in regions:
         if not any(start <= ip < start + len(blob) for ip in in_code):
             continue
         current, cold = [], 0
-        for address, text in disassemble(start, blob):
+        for address, text in disassemble(start, blob, [a for a, _ in entries]):
             hits = in_code.get(address, 0)
             if hits and cold >= gap and current:
                 clusters.append((start, current))
@@ -138,9 +153,6 @@ def report(perf_data, code_path, top, gap):
             current.append((address, text, hits))
         clusters.append((start, current))
     ranked = sorted(clusters, key=lambda c: -sum(h for _, _, h in c[1]))
-    entries = []  # recordings made before the entries were saved have none
-    if "entry_names" in code.files:
-        entries = sorted(zip(code["entry_addresses"].tolist(), code["entry_names"].tolist(), strict=True))
     for region, cluster in ranked[:top]:
         hot = [row for row in cluster if row[2]]
         if not hot:

@@ -76,6 +76,28 @@ def test_bench_records_the_source_commit(bench):
     assert commit is None or len(commit.split("+")[0]) == 40
 
 
+def test_profile_engine_restarts_the_disassembly_at_each_function_entry():
+    """Bytes before a function (a constant pool, padding) can put objdump's linear sweep out of step with the
+    instructions; the sweep must start again at every known entry, or the entry is not an address at all."""
+    if shutil.which("objdump") is None:
+        pytest.skip("objdump (binutils) is not installed")
+    sys.path.insert(0, str(BENCHMARKS))
+    try:
+        import profile_engine  # noqa: PLC0415
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    import numpy as np  # noqa: PLC0415
+
+    # 48 b8 starts a 10-byte movabs, which swallows the function that begins 2 bytes later: ret; nop x 8
+    code = np.array([0x48, 0xB8] + [0xC3] + [0x90] * 8 + [0xC3], dtype=np.uint8)
+    start, entry = 0x1000, 0x1002
+    linear = [address for address, _ in profile_engine.disassemble(start, code)]
+    assert entry not in linear  # the failure this guards against
+    rows = dict(profile_engine.disassemble(start, code, [entry, 0x5000]))  # 0x5000 lies outside: ignored
+    assert rows[entry].startswith("ret")  # "ret" or "retq", by binutils version
+    assert [rows[start + 3 + k] for k in range(8)] == ["nop"] * 8
+
+
 def test_profile_engine_copies_the_compiled_engine_and_disassembles_it(tmp_path, capsys, monkeypatch):
     """``profile_engine.py``'s recording half: the code it saves holds the engine loop's machine code."""
     sys.path.insert(0, str(BENCHMARKS))
@@ -98,7 +120,7 @@ def test_profile_engine_copies_the_compiled_engine_and_disassembles_it(tmp_path,
     if shutil.which("objdump") is None:
         pytest.skip("objdump (binutils) is not installed")
     start, blob = holding[0]
-    instructions = profile_engine.disassemble(start, blob)
+    instructions = profile_engine.disassemble(start, blob, code["entry_addresses"].tolist())
     assert len(instructions) > 100
     assert any(address == entry for address, _ in instructions)
     assert any(text.startswith("vadd") for _, text in instructions)  # the vectorised row loops
