@@ -35,6 +35,7 @@ from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 from multiprocessing import Manager, get_context  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -131,12 +132,38 @@ def _timed_run(label, method, seconds, seed, barrier):
     config = resolve_config(task, method, seed=seed, env_kwargs=kw)
     env, agent, env_seed = make_agent(config)
     run_engine(agent, env, 2, seed=env_seed)
+    return _timed(lambda: int(run_engine(agent, env, AGGREGATE_CHUNK[task])["steps"].sum()), seconds, barrier)
+
+
+def _timed(chunk, seconds, barrier):
+    """Wait at ``barrier``, then call ``chunk`` (which returns its units of work) for ``seconds``.
+
+    Returns (units, start, end, CPU seconds)."""
     barrier.wait()
     start, cpu = time.time(), time.process_time()
-    steps = 0
+    units = 0
     while time.time() - start < seconds:
-        steps += int(run_engine(agent, env, AGGREGATE_CHUNK[task])["steps"].sum())
-    return steps, start, time.time(), time.process_time() - cpu
+        units += chunk()
+    return units, start, time.time(), time.process_time() - cpu
+
+
+def _paired_rounds(barriers, workers, submit, repeats):
+    """The aggregate protocol of :func:`aggregate_rate`, for any ``submit(barrier, i)`` -> future of the
+    ``i``-th run of a batch.
+
+    Returns the rounds: [(together: [(units, start, end, cpu)], alone: [...])]."""
+    rounds = []
+    for _ in range(repeats):
+        together = [f.result() for f in [submit(barriers[workers], i) for i in range(workers)]]
+        alone = [submit(barriers[1], i).result() for i in range(workers)]
+        rounds.append((together, alone))
+    return rounds
+
+
+def _rates(together, alone):
+    """(aggregate units/s over the wall-clock span, one-core units/s) of one round."""
+    wall = max(r[2] for r in together) - min(r[1] for r in together)
+    return sum(r[0] for r in together) / wall, sum(r[0] for r in alone) / sum(r[2] - r[1] for r in alone)
 
 
 def aggregate_rate(pool, barriers, workers, label, method, seconds, repeats=1):
@@ -148,38 +175,101 @@ def aggregate_rate(pool, barriers, workers, label, method, seconds, repeats=1):
     ``seconds`` too (``one_core_steps_per_second``). Timing by duration rather than by episodes keeps every
     window long enough on a machine whose speed drifts, whatever the method's episode lengths. The rounds
     alternate so that both see the same machine; the best round of each is kept. Their ratio is the
-    scaling. ``steps_per_cpu_second`` sums each run's steps per second of its own CPU time: what the batch
-    reaches with a core per run, whatever else the machine is doing.
+    scaling; ``scaling_per_round`` has each round's own ratio (its two halves seconds apart).
+    ``steps_per_cpu_second`` sums each run's steps per second of its own CPU time: what the batch reaches
+    with a core per run, whatever else the machine is doing.
     """
-    best_all, best_one = None, None
-    for _ in range(repeats):
-        futures = [
-            pool.submit(_timed_run, label, method, seconds, seed, barriers[workers])
-            for seed in range(workers)
-        ]
-        together = [f.result() for f in futures]
-        alone = [
-            pool.submit(_timed_run, label, method, seconds, seed, barriers[1]).result()
-            for seed in range(workers)
-        ]
-        steps = sum(r[0] for r in together)
+
+    def submit(barrier, seed):
+        return pool.submit(_timed_run, label, method, seconds, seed, barrier)
+
+    rounds = _paired_rounds(barriers, workers, submit, repeats)
+    best_all, best_one, per_round = None, None, []
+    for together, alone in rounds:
+        rate, one_rate = _rates(together, alone)
+        per_round.append(rate / one_rate)
         wall = max(r[2] for r in together) - min(r[1] for r in together)
         row = {
-            "steps": steps,
+            "steps": sum(r[0] for r in together),
             "seconds": wall,
-            "steps_per_second": steps / wall,
+            "steps_per_second": rate,
             "steps_per_cpu_second": sum(r[0] / r[3] for r in together),
         }
         one = {
             "one_core_steps": sum(r[0] for r in alone),
             "one_core_seconds": sum(r[2] - r[1] for r in alone),
+            "one_core_steps_per_second": one_rate,
         }
-        one["one_core_steps_per_second"] = one["one_core_steps"] / one["one_core_seconds"]
         if best_all is None or row["steps_per_second"] > best_all["steps_per_second"]:
             best_all = row
         if best_one is None or one["one_core_steps_per_second"] > best_one["one_core_steps_per_second"]:
             best_one = one
-    return {"workers": workers, "seconds_per_run": seconds, "rounds": repeats, **best_all, **best_one}
+    return {"workers": workers, "seconds_per_run": seconds, "rounds": repeats, **best_all, **best_one,
+            "scaling_per_round": per_round}  # fmt: skip
+
+
+# ------------------------------------------------------------------------- the machine's own scaling
+
+#: Work for the machine's own scaling: a chain of dependent multiply-adds (registers only), and adds over
+#: two arrays that stay in the L1 cache (2 x 16 KB) or the L2 cache (2 x 512 KB). Each is perfectly
+#: independent between processes, so with a real core per process each scales by the number of processes.
+CEILING_WORK = {"alu": 0, "l1": 2048, "l2": 65536}
+
+
+@numba.njit(cache=True)
+def _multiply_add_chain(n):
+    x = 0.0
+    for _ in range(n):
+        x = x * 0.999999 + 1.0
+    return x
+
+
+@numba.njit(cache=True)
+def _add_arrays(a, b, reps):
+    for _ in range(reps):
+        for k in range(a.shape[0]):
+            a[k] += b[k]
+    return a[0]
+
+
+def _timed_ceiling(kind, seconds, barrier):
+    """Worker: the machine-ceiling work ``kind`` of :data:`CEILING_WORK` for ``seconds``; units are
+    multiply-adds or array elements."""
+    n = CEILING_WORK[kind]
+    if n == 0:
+        units = 1_000_000
+
+        def chunk():
+            _multiply_add_chain(units)
+            return units
+    else:
+        a, b, reps = np.zeros(n), np.ones(n), max(1, 1_000_000 // n)
+
+        def chunk():
+            _add_arrays(a, b, reps)
+            return n * reps
+
+    chunk()  # compile or load
+    return _timed(chunk, seconds, barrier)
+
+
+def machine_scaling(pool, barriers, workers, seconds, repeats, kinds=tuple(CEILING_WORK)):
+    """{kind: each round's scaling} of the work ``kinds`` of :data:`CEILING_WORK`, timed like the engine's
+    aggregate.
+
+    What this machine gives to work that shares nothing: on a machine with a real core per worker every
+    round is close to ``workers``. On a virtual machine whose cores share physical cores or are lent to
+    others, it is lower and drifts, and the engine's scaling is to be read against it."""
+    result = {}
+    for kind in kinds:
+        rounds = _paired_rounds(
+            barriers,
+            workers,
+            lambda barrier, _, k=kind: pool.submit(_timed_ceiling, k, seconds, barrier),
+            repeats,
+        )
+        result[kind] = [a / b for a, b in (_rates(t, al) for t, al in rounds)]
+    return result
 
 
 # ------------------------------------------------------------------------------------------ start-up
@@ -290,6 +380,8 @@ def run_suite(size="full", labels=tuple(TASKS), methods=METHODS, workers=None, p
     ctx = get_context("spawn")  # a clean process per worker, as a user's batch of runs would be
     with Manager() as manager, ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
         barriers = {1: manager.Barrier(1), workers: manager.Barrier(workers)}
+        progress("the machine's own scaling ...")
+        machine["scaling_ceiling"] = machine_scaling(pool, barriers, workers, *sizes["aggregate"])
         for label in labels:
             task = TASKS[label][0]
             episodes, numpy_steps = sizes[task]
@@ -324,6 +416,9 @@ def run_suite(size="full", labels=tuple(TASKS), methods=METHODS, workers=None, p
         "aggregate": f"seeds 0..{workers - 1} in {workers} spawned worker processes started at a barrier, "
         f"{sizes['aggregate'][0]} s each, against the same runs one after the other in one of them; "
         f"{sizes['aggregate'][1]} alternating rounds, best of each",
+        "scaling_ceiling": "the same protocol for work that shares nothing (CEILING_WORK: a multiply-add "
+        "chain, adds over arrays in L1 and in L2), once before the rows; machine_scaling_l1 per row: one "
+        "round of the L1 work right after the row's aggregate",
         "startup": "python -c: launch to the end of the first learning episode; cold = empty NUMBA_CACHE_DIR",
         "threads": {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
     }
@@ -351,6 +446,8 @@ def _measure(label, method, episodes, numpy_steps, repeats, aggregate, pool, bar
         f64, f32, ref = _faster(f64, a), _faster(f32, b), _faster(ref, c)
     check = check_same_episodes(label, method, n_steps=min(CHECK_STEPS, 10 * numpy_steps))
     agg = aggregate_rate(pool, barriers, workers, label, method, *aggregate)
+    # what the machine gives to work that shares nothing, right after (it drifts): one round
+    ceiling = machine_scaling(pool, barriers, workers, aggregate[0], 1, kinds=("l1",))["l1"][0]
     one_core_cpu_rate = f64["steps"] / f64["cpu_seconds"]
     return {
         "task": label,
@@ -365,6 +462,7 @@ def _measure(label, method, episodes, numpy_steps, repeats, aggregate, pool, bar
         "aggregate": agg,
         "aggregate_scaling": agg["steps_per_second"] / agg["one_core_steps_per_second"],
         "aggregate_cpu_scaling": agg["steps_per_cpu_second"] / one_core_cpu_rate,
+        "machine_scaling_l1": ceiling,
         "equivalence": check,
     }
 
@@ -395,7 +493,7 @@ def print_table(result, console=None):
     table = Table(title=f"ferl engine on {m['cpu']} ({m['cores']} cores), numba {m['numba']}")
     columns = (
         "task", "method", "steps/s", "us/step", "f32 steps/s", "f32 x", "numpy steps/s", "vs numpy",
-        f"{result['rows'][0]['aggregate']['workers']}-proc steps/s", "scaling", "cpu scaling",
+        f"{result['rows'][0]['aggregate']['workers']}-proc steps/s", "scaling", "machine", "cpu scaling",
         "cold s", "warm s", "peak MB", "same eps",
     )  # fmt: skip
     for col in columns:
@@ -412,7 +510,8 @@ def print_table(result, console=None):
             f"{r['numpy']['steps_per_second']:,.0f}",
             f"{r['speedup_vs_numpy']:.0f}x" + _spread(r, "speedup_vs_numpy_per_round", "{:.0f}"),
             f"{r['aggregate']['steps_per_second']:,.0f}",
-            f"{r['aggregate_scaling']:.2f}",
+            f"{r['aggregate_scaling']:.2f}" + _spread(r["aggregate"], "scaling_per_round", "{:.2f}"),
+            f"{r['machine_scaling_l1']:.2f}",
             f"{r['aggregate_cpu_scaling']:.2f}",
             f"{s['cold_s']:.1f}",
             f"{s['warm_s']:.2f}",
@@ -420,6 +519,14 @@ def print_table(result, console=None):
             "yes" if r["equivalence"]["same_episodes"] else "NO",
         )
     console.print(table)
+    ceiling = m.get("scaling_ceiling")
+    if ceiling:
+        rounds = ", ".join(f"{kind} " + " ".join(f"{x:.2f}" for x in v) for kind, v in ceiling.items())
+        workers = result["rows"][0]["aggregate"]["workers"]
+        console.print(
+            f"The machine's own {workers}-process scaling for work that shares nothing, per round: {rounds}. "
+            "Column 'machine': the L1 work, right after each row's aggregate."
+        )
 
 
 def main(argv=None):

@@ -45,6 +45,12 @@ def test_suite_runs_on_tiny_sizes(bench):
         for key in ("engine", "engine_float32", "numpy", "aggregate"):
             assert row[key]["steps"] > 0 and row[key]["steps_per_second"] > 0, key
         assert row["equivalence"]["same_episodes"]
+        assert len(row["aggregate"]["scaling_per_round"]) == 1 and row["machine_scaling_l1"] > 0
+    assert {kind: len(v) for kind, v in result["machine"]["scaling_ceiling"].items()} == {
+        "alu": 1,
+        "l1": 1,
+        "l2": 1,
+    }
     json.dumps(result)  # the --json output
     bench.print_table(result)
 
