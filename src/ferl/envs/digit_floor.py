@@ -51,8 +51,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from numba import njit
 
+from ferl.compiled import jit
 from ferl.data.mnist import binarize, load_digit_pool
 
 N_STATES = 9
@@ -102,13 +102,13 @@ def build_floor_tables(goal_reward=1.0, premature_reward=-0.01):
     return next_state, reward, terminal
 
 
-@njit(cache=True)
+@jit
 def floor_step(next_state, reward, terminal, state, action):
     """One move on the floor: ``(next state, reward, terminated)``."""
     return next_state[state, action], reward[state, action], terminal[state, action]
 
 
-@njit(cache=True)
+@jit
 def draw_episode_images(rng, n_images, choice):
     """At each reset, one of the ``n_images`` images of every state, for the whole episode."""
     for s in range(choice.shape[0]):

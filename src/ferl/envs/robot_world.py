@@ -2,7 +2,7 @@
 
 This module holds the parameters (:class:`RobotWorldConfig`), their compiled form (:class:`World`, a
 ``NamedTuple`` of plain numpy arrays and numbers that Numba functions accept), and the dynamics as
-``@njit(cache=True)`` functions (those that take views, the camera's, as ``ferl.compiled.kernel``: without
+``ferl.compiled.jit`` functions (those that take views, the camera's, as ``ferl.compiled.kernel``: without
 reference counting). The Gymnasium wrapper (:mod:`ferl.envs.visual_navigation`) and the
 compiled learning engine call the same kernels, so there is exactly one implementation of the physics.
 The module does not import Gymnasium.
@@ -33,9 +33,8 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
-from ferl.compiled import kernel
+from ferl.compiled import jit, kernel
 
 # --- Paper facts (section 2.5): fixed, not parameters -------------------------------------------------
 
@@ -290,7 +289,7 @@ def _start_rects(config):
 
 
 class World(NamedTuple):
-    """Compiled form of :class:`RobotWorldConfig`: plain arrays and numbers, accepted by ``@njit`` code."""
+    """Compiled form of :class:`RobotWorldConfig`: plain arrays and numbers, accepted by compiled code."""
 
     half: float  # half the arena side
     goal_radius: float
@@ -362,13 +361,13 @@ def build_world(config: RobotWorldConfig) -> World:
 # --- Kernels: motion ---------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@jit
 def _wrap(a):
     """Angle to [-pi, pi)."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-@njit(cache=True)
+@jit
 def robot_overlaps(world, x, y):
     """True if the robot disc centred at (x, y) overlaps a wall or an obstacle (touching is allowed)."""
     r = world.robot_radius
@@ -386,7 +385,7 @@ def robot_overlaps(world, x, y):
     return False
 
 
-@njit(cache=True)
+@jit
 def _push_out(world, x, y):
     """Slide rule: push the disc out of walls and obstacles along the contact normals.
 
@@ -441,7 +440,7 @@ def _push_out(world, x, y):
     return x, y, touched
 
 
-@njit(cache=True)
+@jit
 def robot_goal_reached(world, pose, goal):
     """True if the robot's head (centre + robot_radius along the heading) is inside goal's area."""
     hx = pose[0] + world.robot_radius * math.cos(pose[2])
@@ -451,7 +450,7 @@ def robot_goal_reached(world, pose, goal):
     return dx * dx + dy * dy < world.goal_radius * world.goal_radius
 
 
-@njit(cache=True)
+@jit
 def robot_reset(world, rng, pose):
     """Draw a starting pose into ``pose`` and a goal; return the goal corner index.
 
@@ -467,7 +466,7 @@ def robot_reset(world, rng, pose):
     return world.goal_set[rng.integers(0, world.n_goals)]
 
 
-@njit(cache=True)
+@jit
 def start_area_of(world, x, y):
     """Index (in :data:`START_AREAS` order) of the starting area containing (x, y), or -1."""
     for k in range(world.start_areas.shape[0]):
@@ -477,7 +476,7 @@ def start_area_of(world, x, y):
     return -1
 
 
-@njit(cache=True)
+@jit
 def robot_step(world, pose, goal, action, rng):
     """Apply ``action`` (0..4) for one time step, moving ``pose`` in place.
 
@@ -531,7 +530,7 @@ def robot_step(world, pose, goal, action, rng):
 # --- Kernels: sensors --------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@jit
 def _ray(world, x, y, a):
     """Distance from (x, y) along direction a to the nearest wall or obstacle surface."""
     ca = math.cos(a)
@@ -569,7 +568,7 @@ def _ray(world, x, y, a):
     return max(t, 0.0)
 
 
-@njit(cache=True)
+@jit
 def _proximity_value(world, pose, k):
     d = _ray(world, pose[0], pose[1], pose[2] + world.proximity_angles[k]) - world.robot_radius
     if d >= world.proximity_range:
@@ -577,7 +576,7 @@ def _proximity_value(world, pose, k):
     return 1.0 - max(d, 0.0) / world.proximity_range
 
 
-@njit(cache=True)
+@jit
 def robot_proximity(world, pose, out):
     """Write the three proximity values (-30, 0, +30 deg) into ``out`` (float64[3]).
 
@@ -608,7 +607,7 @@ def _object_depth(world, x, y, i):
     return math.sqrt(dx * dx + dy * dy)
 
 
-@njit(cache=True)
+@jit
 def _column_range(lo, hi):
     """Columns j whose interval [(19.5 - j) p, (20.5 - j) p] overlaps (lo, hi); column 0 is at +75 deg."""
     a = min(max(19.5 - hi / _PIX, -2.0), 50.0)
@@ -618,7 +617,7 @@ def _column_range(lo, hi):
     return j0, j1
 
 
-@njit(cache=True)
+@jit
 def _row_range(lo, hi):
     """Rows r whose interval [(8 - r) p, (9 - r) p] overlaps (lo, hi); row 0 at the top."""
     a = min(max(8.0 - hi / _PIX, -2.0), 30.0)
@@ -722,7 +721,7 @@ def _render(world, pose, goal, img, depth):
         prev_i = best_i
 
 
-@njit(cache=True)
+@jit
 def robot_camera(world, pose, goal, labels):
     """Write the camera image into ``labels`` (int8, shape (18, 41), C-contiguous).
 
