@@ -91,3 +91,14 @@ def test_bench_prints_steps_per_second():
     for method in ("scaled-ferl", "ferl", "nnrl"):
         assert method in result.output
     assert "steps/s" in result.output
+
+
+@pytest.mark.parametrize("study", ["gridworld", "robot"])
+def test_reproduce_help_gives_the_presets_episode_counts(study):
+    from ferl.experiments.sweep_spec import preset_path, read_sweep_spec  # noqa: PLC0415
+
+    full, quick = (read_sweep_spec(preset_path(name)).episodes for name in (study, f"{study}-quick"))
+    assert full > quick > 0
+    result = runner.invoke(app, ["reproduce", study, "--help"], env={"COLUMNS": "200"})
+    assert result.exit_code == 0, result.output
+    assert f"default {full}" in result.output and f"quick: {quick}" in result.output

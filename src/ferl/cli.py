@@ -489,13 +489,18 @@ def _reproduce(preset, quick, runs, episodes, methods, out, jobs, backend, addre
 RunsOpt = Annotated[
     int | None, typer.Option(min=1, help="Runs (seeds 0..N-1) per setting (default: the preset's).")
 ]
-EpisodesOpt = Annotated[
-    int | None, typer.Option(min=1, help="Learning episodes per run (default: the preset's).")
-]
 MethodsOpt = Annotated[
     str | None, typer.Option(help="Comma list of methods, e.g. scaled-ferl,ferl (default: all three).")
 ]
 QuickOpt = Annotated[bool, typer.Option("--quick", help="The reduced preset (<name>-quick.toml): minutes.")]
+
+
+def _episodes_help(preset, note=""):
+    """The help of ``reproduce PRESET --episodes``, with the defaults read from the shipped presets."""
+    from ferl.experiments.sweep_spec import preset_path, read_sweep_spec
+
+    full, quick = (read_sweep_spec(preset_path(name)).episodes for name in (preset, f"{preset}-quick"))
+    return f"Learning episodes per run (default {full}{note}; quick: {quick})."
 
 
 @reproduce_app.command("gridworld")
@@ -504,9 +509,7 @@ def reproduce_gridworld(
     runs: RunsOpt = None,
     episodes: Annotated[
         int | None,
-        typer.Option(
-            min=1, help="Learning episodes per run (default 50000: the paper ran past 25,000; quick: 6000)."
-        ),
+        typer.Option(min=1, help=_episodes_help("gridworld", ": the paper ran past 25,000")),
     ] = None,
     methods: MethodsOpt = None,
     out: SweepOutOpt = None,
@@ -525,7 +528,7 @@ def reproduce_robot(
     runs: RunsOpt = None,
     episodes: Annotated[
         int | None,
-        typer.Option(min=1, help="Learning episodes per run (default 5000, a placeholder; quick: 300)."),
+        typer.Option(min=1, help=_episodes_help("robot", ": the paper does not say; see robot.toml")),
     ] = None,
     methods: MethodsOpt = None,
     out: SweepOutOpt = None,
