@@ -102,3 +102,13 @@ def test_reproduce_help_gives_the_presets_episode_counts(study):
     result = runner.invoke(app, ["reproduce", study, "--help"], env={"COLUMNS": "200"})
     assert result.exit_code == 0, result.output
     assert f"default {full}" in result.output and f"quick: {quick}" in result.output
+
+
+def test_library_warnings_are_one_line(tmp_path):
+    broken = tmp_path / "runs" / "gridworld-ferl-0123456789ab"
+    broken.mkdir(parents=True)
+    (broken / "run.json").write_text("{not json")
+    result = invoke("report", str(tmp_path))
+    assert result.exit_code == 2
+    assert f"warning: {broken}: left out of the summary" in " ".join(result.output.split())
+    assert "UserWarning" not in result.output and "sweep.py" not in result.output

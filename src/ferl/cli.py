@@ -7,6 +7,7 @@ written) ends in one red line naming what was wrong and exit status 2, never a t
 from __future__ import annotations
 
 import enum
+import warnings
 from functools import partial
 from pathlib import Path
 from typing import Annotated
@@ -14,6 +15,7 @@ from typing import Annotated
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
@@ -38,6 +40,16 @@ class Method(enum.StrEnum):
 class Dtype(enum.StrEnum):
     float64 = "float64"
     float32 = "float32"
+
+
+@app.callback()
+def _one_line_warnings():
+    """Show the library's warnings (a run left out of a summary, ...) as one yellow line each."""
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        err_console.print(f"[yellow]warning:[/] {escape(str(message))}", highlight=False, soft_wrap=True)
+
+    warnings.showwarning = show
 
 
 def fail(message: str):
@@ -315,20 +327,17 @@ SweepOutOpt = Annotated[
 
 def _fail_text(message):
     """:func:`fail` with a message taken literally (paths, TOML keys and pip extras contain brackets)."""
-    from rich.markup import escape
 
     fail(escape(str(message)))
 
 
 def _say(message, markup=""):
-    from rich.markup import escape
 
     console.print(f"{markup}{escape(message)}", highlight=False, soft_wrap=True)
 
 
 def _execute_sweep(configs, out, jobs, backend, address, progress):
     """Run a validated sweep with a progress display and a result table."""
-    from rich.markup import escape
 
     from ferl.experiments.backends import BackendUnavailable, default_jobs, import_ray
     from ferl.experiments.sweep import finished_runs, run_name, run_sweep
