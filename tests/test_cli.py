@@ -2,6 +2,9 @@
 
 import gzip
 import json
+import os
+import signal
+import time
 
 import pytest
 from typer.testing import CliRunner
@@ -112,3 +115,29 @@ def test_library_warnings_are_one_line(tmp_path):
     assert result.exit_code == 2
     assert f"warning: {broken}: left out of the summary" in " ".join(result.output.split())
     assert "UserWarning" not in result.output and "sweep.py" not in result.output
+
+
+@pytest.mark.parametrize(
+    ("sig", "word", "code"), [(signal.SIGINT, "interrupted", 130), (signal.SIGTERM, "terminated", 143)]
+)
+def test_train_stopped_by_ctrl_c_or_sigterm_says_so_in_one_line(tmp_path, monkeypatch, sig, word, code):
+    import ferl.experiments.train as train_module  # noqa: PLC0415
+
+    def stopped(*args, **kwargs):
+        os.kill(os.getpid(), sig)  # as if from the terminal or a batch scheduler, while learning
+        time.sleep(5)
+        raise AssertionError("the signal did not stop the run")
+
+    def unhandled(signum, frame):  # instead of SIGTERM's default, which would end the whole test session
+        pytest.fail("the CLI left SIGTERM unhandled")
+
+    monkeypatch.setattr(train_module, "train", stopped)
+    signal.signal(signal.SIGTERM, unhandled)
+    try:
+        result = invoke("train", "gridworld", "--out", str(tmp_path / "run"), "--no-progress")
+        assert signal.getsignal(signal.SIGTERM) is unhandled  # put back after the run
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    assert result.exit_code == code, result.output
+    assert f"{word}: {tmp_path / 'run'} holds an unfinished run" in " ".join(result.output.split())
+    assert "Traceback" not in result.output

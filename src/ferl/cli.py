@@ -1,13 +1,17 @@
 """The ``ferl`` command line: train one run, benchmark the engine.
 
 Every error a user can cause (a bad option value, a corrupt MNIST file, a run directory that cannot be
-written) ends in one red line naming what was wrong and exit status 2, never a traceback.
+written) ends in one red line naming what was wrong and exit status 2, never a traceback. Ctrl-C and
+SIGTERM (what ``kill`` and batch schedulers such as SLURM send) stop a run or a sweep the same way, with
+one line saying what was kept, and exit status 130 or 143.
 """
 
 from __future__ import annotations
 
 import enum
+import signal
 import warnings
+from contextlib import contextmanager
 from functools import partial
 from pathlib import Path
 from typing import Annotated
@@ -50,6 +54,36 @@ def _one_line_warnings():
         err_console.print(f"[yellow]warning:[/] {escape(str(message))}", highlight=False, soft_wrap=True)
 
     warnings.showwarning = show
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C raises KeyboardInterrupt (see :func:`stop_on_sigterm`)."""
+
+
+@contextmanager
+def stop_on_sigterm():
+    """Within the block, SIGTERM raises :class:`Terminated`, so that it stops a run or a sweep as Ctrl-C
+    does: the sweep's workers are stopped, finished runs and files are kept, the message is one line."""
+
+    def handler(signum, frame):
+        raise Terminated
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread (the CLI called from a thread): leave SIGTERM alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def exit_interrupted(exc: KeyboardInterrupt, kept: str):
+    """One line for a Ctrl-C or SIGTERM, naming what was ``kept``; exit status 128 + the signal number."""
+    what, code = ("terminated", 143) if isinstance(exc, Terminated) else ("interrupted", 130)
+    err_console.print(f"[bold red]{what}:[/] {kept}", highlight=False, soft_wrap=True)
+    raise typer.Exit(code=code)
 
 
 def fail(message: str):
@@ -116,7 +150,10 @@ def _run_and_report(config, out, progress):
             )
 
         try:
-            result = train(config, out, on_progress=on_progress)
+            with stop_on_sigterm():
+                result = train(config, out, on_progress=on_progress)
+        except KeyboardInterrupt as exc:
+            exit_interrupted(exc, f"{out} holds an unfinished run (no run.json); run the command again")
         except (ValueError, MnistError, OSError) as exc:
             fail(str(exc))
     _print_summary(result.summary, out)
@@ -368,18 +405,18 @@ def _execute_sweep(configs, out, jobs, backend, address, progress):
             markup="[yellow]note:[/] ",
         )
     try:
-        outcome = run_sweep(
-            configs,
-            out,
-            jobs=jobs,
-            backend=backend.value,
-            address=address,
-            progress=progress,
-            console=console,
-        )
-    except KeyboardInterrupt:
-        err_console.print("[bold red]interrupted:[/] finished runs are kept; run the same command to resume")
-        raise typer.Exit(code=130) from None
+        with stop_on_sigterm():
+            outcome = run_sweep(
+                configs,
+                out,
+                jobs=jobs,
+                backend=backend.value,
+                address=address,
+                progress=progress,
+                console=console,
+            )
+    except KeyboardInterrupt as exc:
+        exit_interrupted(exc, "finished runs are kept; run the same command to resume")
     except (BackendUnavailable, ValueError, OSError) as exc:
         _fail_text(exc)
     table = Table(title="sweep", show_header=False)

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 import types
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -384,6 +385,58 @@ def test_sigkill_and_resume_gives_the_uninterrupted_results(tmp_path):
     done = subprocess.run([*cmd, "--jobs", "1", "--no-progress"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
     assert_same_sweep(out, reference)
+
+
+def _descendants(pid):
+    """PIDs of the live descendants of ``pid`` (from /proc: the pool's workers and their server)."""
+    parents = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z":
+            parents[int(stat.parent.name)] = int(fields[1])
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {child for child, parent in parents.items() if parent in frontier} - found
+        found |= frontier
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process tree from /proc")
+def test_sigterm_to_the_driver_stops_the_workers_and_keeps_finished_runs(tmp_path):
+    """What ``kill PID`` or a batch scheduler's time limit does: one line, exit 143, no worker left over."""
+    text = TINY.replace("episodes = 20", "episodes = 400").replace("runs = 2", "runs = 4")
+    toml = write_toml(tmp_path, text)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-c", "from ferl.cli import main; main()", "sweep", str(toml), "--out", str(out)]
+    proc = subprocess.Popen([*cmd, "--jobs", "2", "--no-progress"], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)  # fmt: skip
+    try:
+        _wait_for_runs(out, 1, proc)
+        workers = _descendants(proc.pid)
+        assert workers, "no worker processes found"
+        proc.send_signal(signal.SIGTERM)  # to the driver only
+        output, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 143, output
+    assert "terminated: finished runs are kept" in " ".join(output.split())
+    assert "Traceback" not in output
+    deadline = time.monotonic() + 10  # a worker told to stop may take a moment to go
+    while (alive := {pid for pid in workers if _running(pid)}) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not alive, f"worker processes {alive} outlived the driver"
+    assert 1 <= len(finished_runs(out)) < 2 * 2 * 4
+
+
+def _running(pid):
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
 
 
 def test_ray_backend_gives_the_same_results(reference, tmp_path):
