@@ -43,7 +43,7 @@ def test_the_parts_left_out_of_the_stamp_hold_no_compiled_code():
         files = sorted(path.rglob("*.py")) if path.is_dir() else [path] if path.exists() else []
         for file in files:
             text = file.read_text()
-            for marker in ("import numba", "from numba", "ferl.compiled", "njit"):
+            for marker in ("import numba", "from numba", "njit", "@kernel", "@jit", "kernel(", "jit("):
                 assert marker not in text, f"{file} uses {marker!r} but is left out of the source stamp"
 
 
@@ -60,6 +60,16 @@ def test_source_stamp_follows_the_kernel_sources_only(tmp_path):
     assert compiled.stamp_of(package) != stamp
     (package / "agents" / "new_kernels.py").write_text("")
     assert len({stamp, compiled.stamp_of(package)}) == 2
+
+
+def test_package_stamp_covers_every_source_file(tmp_path):
+    package = tmp_path / "ferl"
+    shutil.copytree(compiled.PACKAGE_DIR, package, ignore=shutil.ignore_patterns("__pycache__"))
+    assert compiled.stamp_of(compiled.PACKAGE_DIR, left_out=()) == compiled.package_stamp()
+    assert compiled.package_stamp() != compiled.source_stamp()
+    stamp = compiled.stamp_of(package, left_out=())
+    (package / "cli.py").write_text("# the CLI changed\n")
+    assert compiled.stamp_of(package, left_out=()) != stamp  # which code made a result: all of it counts
 
 
 CALLER = """

@@ -29,18 +29,25 @@ NO_COMPILED_CODE = ("analysis", "experiments", "presets", "cli.py", "__main__.py
 
 @functools.cache
 def source_stamp() -> str:
-    """:func:`stamp_of` ferl itself, computed once per process (whose compiled code is that of the sources
-    it imported)."""
+    """:func:`stamp_of` ferl's compiled sources, computed once per process (whose compiled code is that of
+    the sources it imported)."""
     return stamp_of(PACKAGE_DIR)
 
 
-def stamp_of(package_dir: Path) -> str:
-    """SHA-256 over the path and content of every ``.py`` file under ``package_dir`` outside
-    :data:`NO_COMPILED_CODE`."""
+@functools.cache
+def package_stamp() -> str:
+    """:func:`stamp_of` every source file of ferl: which code made a result (``ferl_source_sha256`` of a
+    run's ``run.json``), where the version number alone cannot tell two checkouts apart."""
+    return stamp_of(PACKAGE_DIR, left_out=())
+
+
+def stamp_of(package_dir: Path, left_out=NO_COMPILED_CODE) -> str:
+    """SHA-256 over the path and content of every ``.py`` file under ``package_dir`` outside ``left_out``
+    (top-level folders or files of the package)."""
     digest = hashlib.sha256()
     for path in sorted(Path(package_dir).rglob("*.py")):
         relative = path.relative_to(package_dir)
-        if relative.parts[0] in NO_COMPILED_CODE:
+        if relative.parts[0] in left_out:
             continue
         digest.update(relative.as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()

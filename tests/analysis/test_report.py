@@ -15,6 +15,7 @@ from ferl.analysis import figure4, figure5, figure6, report_parts
 from ferl.analysis import figure7 as rf
 from ferl.analysis import paper_values as pv
 from ferl.analysis.report import Run, differences_section, load_runs, write_report
+from ferl.compiled import package_stamp
 from ferl.envs.digit_floor import EAST, NORTH, SOUTH, STEPS_TO_GOAL, WEST, build_floor_tables
 from ferl.experiments import results
 from ferl.experiments.config import resolve_config
@@ -101,6 +102,8 @@ def test_report_files(sweep):
         assert f"(figure{n}.png)" in md and f"<img src='figure{n}.png'" in page
     assert "Where ferl differs from the paper" in md and "Where ferl differs from the paper" in page
     assert "Skipped" not in md
+    # the real gridworld runs record their code; the synthetic robot runs do not
+    assert f"source (ferl_source_sha256, first 12 digits): {package_stamp()[:12]}, not recorded." in md
     runs, _ = load_runs(out)
     assert {r.name for r in runs}.isdisjoint({"unfinished", ".hidden"})
     assert len(runs) == 12 + 36

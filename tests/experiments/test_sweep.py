@@ -309,6 +309,7 @@ def test_summary_matches_run_directories(reference, tmp_path):
             "diverged_episode",
             "wall_seconds",
             "kernel_load_seconds",
+            "ferl_source_sha256",
         ):
             assert row[key] == summary[key], key
     assert {"run_id", "task", "method", "seed", "tau0", "tauk", "alpha", "scale"} <= set(table.column_names)

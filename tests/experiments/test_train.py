@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from ferl.approximators.base import load_approximator
+from ferl.compiled import package_stamp
 from ferl.experiments import results
 from ferl.experiments.config import resolve_config
 from ferl.experiments.train import train
@@ -51,8 +52,10 @@ def test_run_json_records_everything(small_run):
         "kernel_load_seconds",
         "data_source",
         "ferl_version",
+        "ferl_source_sha256",
     ):
         assert key in summary, key
+    assert summary["ferl_source_sha256"] == package_stamp() and len(package_stamp()) == 64
     assert isinstance(summary["success"], bool)
     assert 0.0 <= summary["greedy_optimal_fraction"] <= 1.0
     assert summary["total_steps"] == int(result.records["steps"].sum())

@@ -121,7 +121,11 @@ def overview_section(runs, problems):
     }
     sources = sorted({str(r.summary.get("data_source", "?")) for r in runs if r.task == "gridworld"})
     versions = sorted({str(r.summary.get("ferl_version", "?")) for r in runs})
-    text = [f"{len(runs)} finished runs; ferl version(s): {', '.join(versions)}."]
+    code = sorted({str(r.summary.get("ferl_source_sha256", "not recorded"))[:12] for r in runs})
+    text = [
+        f"{len(runs)} finished runs; ferl version(s): {', '.join(versions)}; "
+        f"source (ferl_source_sha256, first 12 digits): {', '.join(code)}."
+    ]
     if sources:
         text.append("Digit images from: " + "; ".join(sources) + ".")
     text += [f"Left out: {p}" for p in problems]

@@ -206,6 +206,7 @@ _RESULT_COLUMNS = [
     ("kernel_load_seconds", pa.float64()),
     ("data_source", pa.string()),
     ("ferl_version", pa.string()),
+    ("ferl_source_sha256", pa.string()),
 ]
 _SKIP = {"config", "seed"} | {name for name, _ in _RESULT_COLUMNS}
 
@@ -231,7 +232,8 @@ def build_summary(out_dir) -> pa.Table:
     (sorted JSON) and one ``env_<key>`` column per environment option, then ``success``,
     ``greedy_optimal_fraction`` (null for the robot task), ``final_mean_reward``, ``final_mean_steps``,
     ``episodes_done``, ``total_steps``, ``diverged``, ``diverged_episode``, ``wall_seconds``,
-    ``kernel_load_seconds`` (null for runs of older versions), ``data_source``, ``ferl_version`` and any
+    ``kernel_load_seconds`` (null for runs of older versions), ``data_source``, ``ferl_version``,
+    ``ferl_source_sha256`` (null for runs of older versions) and any
     further scalar values a task records in ``run.json``.
     """
     rows = []

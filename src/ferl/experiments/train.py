@@ -18,6 +18,7 @@ from ferl.analysis.robot_outcome import failed_pairs
 from ferl.analysis.robot_trajectories import policy_success, trajectory_table
 from ferl.approximators.free_energy import FreeEnergyQ
 from ferl.approximators.neural_net import NeuralNetQ
+from ferl.compiled import package_stamp
 from ferl.engine import load_kernels
 from ferl.engine import run as run_engine
 from ferl.experiments import results
@@ -87,6 +88,7 @@ def summarize(config, records, extra):
         "final_mean_reward": float(reward[last].mean()) if reward.size else math.nan,
         "final_mean_steps": float(steps[last].mean()) if steps.size else math.nan,
         "ferl_version": ferl.__version__,
+        "ferl_source_sha256": package_stamp(),
         **extra,
     }
 
