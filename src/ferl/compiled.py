@@ -54,7 +54,7 @@ def stamp_of(package_dir: Path, left_out=NO_COMPILED_CODE) -> str:
 
 
 def _numba_class(name):
-    """A class of ``numba.core.caching`` by its current name, or its older private name (Numba < 0.63)."""
+    """A class of ``numba.core.caching`` by its current name, or by the private name of earlier releases."""
     return getattr(caching, name, None) or getattr(caching, f"_{name}")
 
 
