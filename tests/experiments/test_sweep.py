@@ -461,6 +461,52 @@ def test_ray_backend_gives_the_same_results(reference, tmp_path):
             np.testing.assert_array_equal(params[key], ref[name][2][key])
 
 
+class FakeRay:
+    """Just enough of Ray for :func:`run_ray`: tasks never finish on their own, ``wait`` hands back the
+    first one submitted, and cancellations are recorded."""
+
+    def __init__(self):
+        self.submitted, self.cancelled, self.shut_down = [], [], False
+
+    def is_initialized(self):
+        return True  # a cluster the caller connected to: run_ray must not shut it down
+
+    def remote(self, **options):
+        def wrap(fn):
+            def submit(config):
+                self.submitted.append(config)
+                return len(self.submitted)  # refs 1, 2, ...
+
+            return types.SimpleNamespace(remote=submit)
+
+        return wrap
+
+    def wait(self, refs, num_returns):
+        return [min(refs)], [r for r in refs if r != min(refs)]
+
+    def get(self, ref):
+        return {"ref": ref}
+
+    def cancel(self, ref, force):
+        self.cancelled.append((ref, force))
+
+    def shutdown(self):
+        self.shut_down = True
+
+
+def test_interrupted_ray_sweep_cancels_the_runs_in_flight(monkeypatch):
+    from ferl.experiments import backends  # noqa: PLC0415
+
+    fake = FakeRay()
+    monkeypatch.setattr(backends, "import_ray", lambda: fake)
+    runs = backends.run_ray(tiny_configs(), jobs=3, address="auto")
+    assert next(runs) == (0, {"ref": 1})  # three went out, the first is done: two left in flight
+    with pytest.raises(KeyboardInterrupt):
+        runs.throw(KeyboardInterrupt)  # Ctrl-C (or SIGTERM, via the CLI) while waiting for the next one
+    assert sorted(fake.cancelled) == [(2, True), (3, True)]
+    assert not fake.shut_down
+
+
 def test_ray_missing_is_one_clear_error(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "ray", None)
     with pytest.raises(BackendUnavailable, match=r'pip install "ferl\[ray\]"'):

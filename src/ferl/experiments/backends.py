@@ -117,7 +117,8 @@ def run_ray(configs: list[RunConfig], jobs: int | None, address: str | None) -> 
     When Ray is already initialised in this process it is used as it is. Otherwise ``ray.init(address)``
     connects to a cluster (``"auto"`` or ``"ray://host:10001"``; ferl must be installed on its nodes) or,
     with no address, starts a local Ray with ``jobs`` CPUs (all cores if None), shut down at the end.
-    ``jobs`` also caps how many runs are in flight at once on a cluster.
+    ``jobs`` also caps how many runs are in flight at once on a cluster. When the sweep is interrupted the
+    runs in flight are cancelled.
     """
     ray = import_ray()
     started = False
@@ -128,11 +129,11 @@ def run_ray(configs: list[RunConfig], jobs: int | None, address: str | None) -> 
         except Exception as exc:
             raise BackendUnavailable(f"cannot start or reach Ray ({address or 'local'}): {exc}") from None
         started = True
+    in_flight = {}  # object ref -> index of its config
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(execute_run)
         queue = list(enumerate(configs))[::-1]
         cap = jobs if jobs else len(configs)
-        in_flight = {}
         while queue or in_flight:
             while queue and len(in_flight) < cap:
                 i, config = queue.pop()
@@ -145,6 +146,15 @@ def run_ray(configs: list[RunConfig], jobs: int | None, address: str | None) -> 
                 except Exception as exc:  # the worker died, or the task could not run
                     payload = failure(getattr(exc, "cause", None) or exc, str(exc))
                 yield i, payload
+    except (
+        BaseException
+    ):  # interrupted (Ctrl-C, SIGTERM, the driver stopped reading): stop the runs in flight
+        for ref in in_flight:  # on a cluster they would otherwise go on after the sweep has ended
+            try:
+                ray.cancel(ref, force=True)
+            except Exception:  # already finished, or the cluster is gone: nothing left to stop
+                pass
+        raise
     finally:
         if started:
             ray.shutdown()
