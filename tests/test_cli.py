@@ -139,5 +139,5 @@ def test_train_stopped_by_ctrl_c_or_sigterm_says_so_in_one_line(tmp_path, monkey
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
     assert result.exit_code == code, result.output
-    assert f"{word}: {tmp_path / 'run'} holds an unfinished run" in " ".join(result.output.split())
+    assert f"{word}: the run into {tmp_path / 'run'} did not finish" in " ".join(result.output.split())
     assert "Traceback" not in result.output

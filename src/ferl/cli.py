@@ -153,7 +153,7 @@ def _run_and_report(config, out, progress):
             with stop_on_sigterm():
                 result = train(config, out, on_progress=on_progress)
         except KeyboardInterrupt as exc:
-            exit_interrupted(exc, f"{out} holds an unfinished run (no run.json); run the command again")
+            exit_interrupted(exc, f"the run into {out} did not finish (no run.json); run the command again")
         except (ValueError, MnistError, OSError) as exc:
             fail(str(exc))
     _print_summary(result.summary, out)
