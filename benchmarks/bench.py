@@ -43,6 +43,7 @@ import ferl  # noqa: E402
 from ferl.engine import run as run_engine  # noqa: E402
 from ferl.experiments.benchmark import benchmark_engine  # noqa: E402
 from ferl.experiments.config import METHODS, resolve_config  # noqa: E402
+from ferl.experiments.results import atomic_write_bytes  # noqa: E402
 from ferl.experiments.train import make_agent, make_env  # noqa: E402
 from numpy_baseline import DenseSarsa  # noqa: E402
 
@@ -546,7 +547,7 @@ def main(argv=None):
     )
     print_table(result)
     if args.json is not None:
-        args.json.write_text(json.dumps(result, indent=2))
+        atomic_write_bytes(args.json, json.dumps(result, indent=2).encode())  # never half a file
     return result
 
 
