@@ -364,18 +364,15 @@ SweepOutOpt = Annotated[
 
 def _fail_text(message):
     """:func:`fail` with a message taken literally (paths, TOML keys and pip extras contain brackets)."""
-
     fail(escape(str(message)))
 
 
 def _say(message, markup=""):
-
     console.print(f"{markup}{escape(message)}", highlight=False, soft_wrap=True)
 
 
 def _execute_sweep(configs, out, jobs, backend, address, progress):
     """Run a validated sweep with a progress display and a result table."""
-
     from ferl.experiments.backends import BackendUnavailable, default_jobs, import_ray
     from ferl.experiments.sweep import finished_runs, run_name, run_sweep
 
