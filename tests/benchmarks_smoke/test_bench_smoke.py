@@ -129,7 +129,7 @@ def test_profile_engine_copies_the_compiled_engine_and_disassembles_it(tmp_path,
     instructions = profile_engine.disassemble(start, blob, code["entry_addresses"].tolist())
     assert len(instructions) > 100
     assert any(address == entry for address, _ in instructions)
-    assert any(text.startswith("vadd") for _, text in instructions)  # the vectorised row loops
+    assert any(text.startswith(("vadd", "addp")) for _, text in instructions)  # vector adds, AVX or SSE
     names = set(code["entry_names"].tolist())
     assert {"run_digit_floor (float64)", "run_digit_floor (float32)"} <= names  # "both" ran both dtypes
 
