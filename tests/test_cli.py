@@ -141,3 +141,12 @@ def test_train_stopped_by_ctrl_c_or_sigterm_says_so_in_one_line(tmp_path, monkey
     assert result.exit_code == code, result.output
     assert f"{word}: the run into {tmp_path / 'run'} did not finish" in " ".join(result.output.split())
     assert "Traceback" not in result.output
+
+
+def test_version_names_the_source_hash_that_runs_record():
+    from ferl import __version__  # noqa: PLC0415
+    from ferl.compiled import package_stamp  # noqa: PLC0415
+
+    result = invoke("--version")
+    assert result.exit_code == 0, result.output
+    assert result.output.strip() == f"ferl {__version__} (source sha256 {package_stamp()[:12]})"

@@ -46,9 +46,27 @@ class Dtype(enum.StrEnum):
     float32 = "float32"
 
 
+def _print_version(value: bool):
+    if value:
+        from ferl import __version__
+        from ferl.compiled import package_stamp
+
+        console.print(f"ferl {__version__} (source sha256 {package_stamp()[:12]})", highlight=False)
+        raise typer.Exit()
+
+
 @app.callback()
-def _one_line_warnings():
-    """Show the library's warnings (a run left out of a summary, ...) as one yellow line each."""
+def _main(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_print_version, is_eager=True,
+            help="Print the version and the source hash that run.json records, then exit.",
+        ),
+    ] = False,
+):  # fmt: skip
+    """Options of ``ferl`` itself; every command shows the library's warnings (a run left out of a summary,
+    ...) as one yellow line each."""
 
     def show(message, category, filename, lineno, file=None, line=None):
         err_console.print(f"[yellow]warning:[/] {escape(str(message))}", highlight=False, soft_wrap=True)
