@@ -146,10 +146,8 @@ def run_ray(configs: list[RunConfig], jobs: int | None, address: str | None) -> 
                 except Exception as exc:  # the worker died, or the task could not run
                     payload = failure(getattr(exc, "cause", None) or exc, str(exc))
                 yield i, payload
-    except (
-        BaseException
-    ):  # interrupted (Ctrl-C, SIGTERM, the driver stopped reading): stop the runs in flight
-        for ref in in_flight:  # on a cluster they would otherwise go on after the sweep has ended
+    except BaseException:  # interrupted (Ctrl-C, SIGTERM, the driver stopped reading)
+        for ref in in_flight:  # cancel the runs in flight: on a cluster they would go on after the sweep
             try:
                 ray.cancel(ref, force=True)
             except Exception:  # already finished, or the cluster is gone: nothing left to stop
