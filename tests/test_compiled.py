@@ -25,6 +25,13 @@ def _kernel_modules():
     return [importlib.import_module(n) for n in kept]
 
 
+def _copy_package(tmp_path):
+    """A copy of ferl's sources (no caches) as ``tmp_path/ferl``."""
+    package = tmp_path / "ferl"
+    shutil.copytree(compiled.PACKAGE_DIR, package, ignore=shutil.ignore_patterns("__pycache__"))
+    return package
+
+
 def test_every_kernel_uses_the_package_wide_cache():
     dispatchers = [
         (module.__name__, name, value)
@@ -48,8 +55,7 @@ def test_the_parts_left_out_of_the_stamp_hold_no_compiled_code():
 
 
 def test_source_stamp_follows_the_kernel_sources_only(tmp_path):
-    package = tmp_path / "ferl"
-    shutil.copytree(compiled.PACKAGE_DIR, package, ignore=shutil.ignore_patterns("__pycache__"))
+    package = _copy_package(tmp_path)
     stamp = compiled.stamp_of(package)
     assert stamp == compiled.stamp_of(package)
     assert compiled.stamp_of(compiled.PACKAGE_DIR) == compiled.source_stamp()
@@ -63,8 +69,7 @@ def test_source_stamp_follows_the_kernel_sources_only(tmp_path):
 
 
 def test_package_stamp_covers_every_source_file(tmp_path):
-    package = tmp_path / "ferl"
-    shutil.copytree(compiled.PACKAGE_DIR, package, ignore=shutil.ignore_patterns("__pycache__"))
+    package = _copy_package(tmp_path)
     assert compiled.stamp_of(compiled.PACKAGE_DIR, left_out=()) == compiled.package_stamp()
     assert compiled.package_stamp() != compiled.source_stamp()
     stamp = compiled.stamp_of(package, left_out=())
@@ -93,8 +98,7 @@ print(json.dumps({"value": call(), "hits": sum(call.stats.cache_hits.values())})
 def test_editing_a_called_kernel_in_another_file_recompiles_its_caller(tmp_path):
     """Numba alone would keep the caller's cached code (it stamps each function with its own file only), so
     the second edit below would still print 11."""
-    package = tmp_path / "ferl"
-    shutil.copytree(compiled.PACKAGE_DIR, package, ignore=shutil.ignore_patterns("__pycache__"))
+    package = _copy_package(tmp_path)
     callee = package / "envs" / "_probe_callee.py"
     callee.write_text("from ferl.compiled import kernel\n\n\n@kernel\ndef value():\n    return 1\n")
     (package / "engine" / "_probe_caller.py").write_text(textwrap.dedent(CALLER))
