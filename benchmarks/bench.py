@@ -161,10 +161,17 @@ def _paired_rounds(barriers, workers, submit, repeats):
     return rounds
 
 
-def _rates(together, alone):
-    """(aggregate units/s over the wall-clock span, one-core units/s) of one round."""
+def _totals(together, alone):
+    """(units, wall-clock span from the first start to the last end) of the runs together, and (units,
+    summed seconds) of the same runs alone, in one round."""
     wall = max(r[2] for r in together) - min(r[1] for r in together)
-    return sum(r[0] for r in together) / wall, sum(r[0] for r in alone) / sum(r[2] - r[1] for r in alone)
+    return sum(r[0] for r in together), wall, sum(r[0] for r in alone), sum(r[2] - r[1] for r in alone)
+
+
+def _scaling(together, alone):
+    """One round's aggregate rate over its one-core rate."""
+    units, wall, one_units, one_seconds = _totals(together, alone)
+    return (units / wall) / (one_units / one_seconds)
 
 
 def aggregate_rate(pool, barriers, workers, label, method, seconds, repeats=1):
@@ -187,19 +194,18 @@ def aggregate_rate(pool, barriers, workers, label, method, seconds, repeats=1):
     rounds = _paired_rounds(barriers, workers, submit, repeats)
     best_all, best_one, per_round = None, None, []
     for together, alone in rounds:
-        rate, one_rate = _rates(together, alone)
-        per_round.append(rate / one_rate)
-        wall = max(r[2] for r in together) - min(r[1] for r in together)
+        steps, wall, one_steps, one_seconds = _totals(together, alone)
+        per_round.append(_scaling(together, alone))
         row = {
-            "steps": sum(r[0] for r in together),
+            "steps": steps,
             "seconds": wall,
-            "steps_per_second": rate,
+            "steps_per_second": steps / wall,
             "steps_per_cpu_second": sum(r[0] / r[3] for r in together),
         }
         one = {
-            "one_core_steps": sum(r[0] for r in alone),
-            "one_core_seconds": sum(r[2] - r[1] for r in alone),
-            "one_core_steps_per_second": one_rate,
+            "one_core_steps": one_steps,
+            "one_core_seconds": one_seconds,
+            "one_core_steps_per_second": one_steps / one_seconds,
         }
         if best_all is None or row["steps_per_second"] > best_all["steps_per_second"]:
             best_all = row
@@ -269,7 +275,7 @@ def machine_scaling(pool, barriers, workers, seconds, repeats, kinds=tuple(CEILI
             lambda barrier, _, k=kind: pool.submit(_timed_ceiling, k, seconds, barrier),
             repeats,
         )
-        result[kind] = [a / b for a, b in (_rates(t, al) for t, al in rounds)]
+        result[kind] = [_scaling(together, alone) for together, alone in rounds]
     return result
 
 

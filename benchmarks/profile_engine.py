@@ -139,12 +139,13 @@ def report(perf_data, code_path, top, gap):
     entries = []  # recordings made before the entries were saved have none
     if "entry_names" in code.files:
         entries = sorted(zip(code["entry_addresses"].tolist(), code["entry_names"].tolist(), strict=True))
+    entry_addresses = [a for a, _ in entries]
     clusters = []  # (start of the code region, [(address, instruction, samples)])
     for start, blob in regions:
         if not any(start <= ip < start + len(blob) for ip in in_code):
             continue
         current, cold = [], 0
-        for address, text in disassemble(start, blob, [a for a, _ in entries]):
+        for address, text in disassemble(start, blob, entry_addresses):
             hits = in_code.get(address, 0)
             if hits and cold >= gap and current:
                 clusters.append((start, current))
