@@ -388,16 +388,27 @@ def test_sigkill_and_resume_gives_the_uninterrupted_results(tmp_path):
     assert_same_sweep(out, reference)
 
 
+def _state_and_parent(pid):
+    """(state letter, parent pid) of a process from /proc/PID/stat, or None when it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return fields[0], int(fields[1])
+
+
+def _running(pid):
+    stat = _state_and_parent(pid)
+    return stat is not None and stat[0] != "Z"
+
+
 def _descendants(pid):
     """PIDs of the live descendants of ``pid`` (from /proc: the pool's workers and their server)."""
     parents = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if fields[0] != "Z":
-            parents[int(stat.parent.name)] = int(fields[1])
+    for entry in Path("/proc").glob("[0-9]*"):
+        stat = _state_and_parent(entry.name)
+        if stat is not None and stat[0] != "Z":
+            parents[int(entry.name)] = stat[1]
     found, frontier = set(), {pid}
     while frontier:
         frontier = {child for child, parent in parents.items() if parent in frontier} - found
@@ -431,13 +442,6 @@ def test_sigterm_to_the_driver_stops_the_workers_and_keeps_finished_runs(tmp_pat
         time.sleep(0.1)
     assert not alive, f"worker processes {alive} outlived the driver"
     assert 1 <= len(finished_runs(out)) < 2 * 2 * 4
-
-
-def _running(pid):
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 def test_ray_backend_gives_the_same_results(reference, tmp_path):
