@@ -16,9 +16,11 @@ import functools
 import hashlib
 from pathlib import Path
 
-from numba import njit
+import numpy as np
+from numba import njit, types
 from numba.core import caching
 from numba.core.dispatcher import Dispatcher
+from numba.extending import overload
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 
@@ -112,3 +114,18 @@ def kernel(fn=None, *, inline="never"):
     the caller. Use as ``@kernel`` or ``@kernel(inline="always")``.
     """
     return jit(fn, inline=inline, _nrt=False)
+
+
+def in_dtype_of(array, x):
+    """The number ``x`` in the dtype of ``array``: a float32 scalar for a float32 array, so that a kernel's
+    arithmetic with it stays in float32 instead of widening every element to float64 and back.
+
+    Usable in Python and, through its Numba overload, in compiled kernels."""
+    return array.dtype.type(x)
+
+
+@overload(in_dtype_of, inline="always")
+def _in_dtype_of(array, x):
+    if array.dtype == types.float32:
+        return lambda array, x: np.float32(x)
+    return lambda array, x: np.float64(x)

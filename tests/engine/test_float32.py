@@ -3,8 +3,9 @@
 ``resolve_config(..., dtype="float32")`` casts the approximator's parameters, and the traces follow them, so
 Numba compiles float32 versions of the kernels: every parameter and trace array is read and written as
 float32, and the row arithmetic of the input layer (the sums over the active inputs, the row updates) runs
-in float32. The exponentials and the TD error are float64 (the learner's scratch, the trace scalars c and
-beta, the cached pre-activations) and rounded when stored.
+in float32, and so does the fold of beta * E_hat into the stored weights. The exponentials and the TD error
+are float64 (the learner's scratch, the trace scalars c and beta, the cached pre-activations) and rounded
+when stored.
 """
 
 from __future__ import annotations
@@ -15,10 +16,12 @@ import pytest
 from numba import types
 
 import ferl  # noqa: F401  (registers the environments)
+from ferl.agents import traces as traces_module
 from ferl.agents.sarsa import SarsaLambda, sarsa_step
 from ferl.analysis.digit_floor import evaluate_greedy
 from ferl.approximators.free_energy import FreeEnergyQ
 from ferl.approximators.neural_net import NeuralNetQ
+from ferl.compiled import in_dtype_of, jit
 from ferl.engine import run
 from ferl.engine.digit_floor import run_digit_floor
 from ferl.experiments.config import resolve_config
@@ -41,6 +44,50 @@ def test_float32_arrays_and_specialised_kernels(method):
     for kernel in (run_digit_floor, sarsa_step):
         compiled_for = [sig[1] for sig in kernel.signatures]  # the type of U or V, the first array argument
         assert FLOAT32_2D in compiled_for, kernel
+
+
+@jit
+def _compiled_in_dtype_of(array, x):
+    return in_dtype_of(array, x)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_in_dtype_of_rounds_to_the_arrays_dtype_compiled_and_in_python(dtype):
+    third = 1.0 / 3.0
+    array = np.zeros(2, dtype=dtype)
+    assert in_dtype_of(array, third).dtype == dtype
+    # Numba returns a Python float either way; a float32 one has lost the digits past float32's precision
+    assert _compiled_in_dtype_of(array, third) == float(dtype(third))
+    assert (_compiled_in_dtype_of(array, third) == third) == (dtype is np.float64)
+
+
+@pytest.mark.parametrize("reset", [False, True])
+def test_float32_fold_runs_in_float32_arithmetic(reset):
+    """W += beta * E_hat and E_hat *= c with beta and c rounded to float32 first: the same numbers as numpy's
+    float32 arithmetic, not float64 products rounded afterwards (which differ in some of these elements)."""
+    rng = np.random.default_rng(0)
+    params = {"W": rng.normal(size=(300, 20)).astype(np.float32), "b_state": np.zeros(300, np.float32)}
+    params["U"] = np.zeros((4, 20), np.float32)
+    params["b_action"] = np.zeros(4, np.float32)
+    params["b_hidden"] = np.zeros(20, np.float32)
+    tr = traces_module.make_traces(params)
+    M = tr.width
+    tr.layer[:, M:] = rng.normal(size=(300, M)).astype(np.float32) * 37.0
+    rows = np.arange(0, 300, 2)
+    tr.touched[rows] = True
+    tr.touched_rows[: len(rows)] = rows
+    tr.n_touched[0] = len(rows)
+    tr.scalars[:] = [7.3e-4, 0.123456789]
+    before = tr.layer.copy()
+    c32, beta32 = np.float32(tr.scalars[0]), np.float32(tr.scalars[1])
+    expected = before.copy()
+    expected[rows, :M] = before[rows, :M] + beta32 * before[rows, M:]
+    expected[rows, M:] = 0.0 if reset else before[rows, M:] * c32
+    widened = before[rows, :M].astype(np.float64) + 0.123456789 * before[rows, M:].astype(np.float64)
+    assert np.any(widened.astype(np.float32) != expected[rows, :M])  # the test can tell the two apart
+    traces_module.fold(tr, reset)
+    np.testing.assert_array_equal(tr.layer, expected)
+    assert tuple(tr.scalars) == (1.0, 0.0)
 
 
 @pytest.mark.parametrize(

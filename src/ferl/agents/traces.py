@@ -25,10 +25,10 @@ faster than separate arrays, whose 20-wide loops spend much of their time in loo
 (benchmarks/README.md). The approximator's ``W`` and ``b_state`` become views of the layer
 (:func:`make_traces`), so they are the learner's parameters, exact between episodes.
 
-The row arithmetic (the sums of :func:`input_sums`, the row changes of :func:`add_input_gradient`) runs in
-the layer's dtype: float64 by default, float32 with float32 parameters (whose row loops are then somewhat
-faster, though a whole step is not: benchmarks/README.md). Everything else (exponentials, TD error, c and
-beta) stays float64.
+The row arithmetic (the sums of :func:`input_sums`, the row changes of :func:`add_input_gradient`, the
+:func:`fold`, with c and beta rounded to the layer's dtype for it) runs in the layer's dtype: float64 by
+default, float32 with float32 parameters (benchmarks/README.md has how much faster). Everything else
+(exponentials, TD error, c and beta themselves) stays float64.
 
 The forward pass reads the lazy layer through :func:`input_sums`, which keeps ``sum_i s_i W[i]`` and
 ``sum_i s_i E_hat[i]`` apart: an update changes only beta, so the learner gets the pre-activations of the
@@ -42,7 +42,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ferl.compiled import kernel
+from ferl.compiled import in_dtype_of, kernel
 
 #: c is folded back to 1 when it falls below this: the smaller, the rarer the folds but the larger the
 #: cancellation in W - beta*E_hat. At 1e-3 (about every 26 steps with gamma*lambda = 0.768) the lazy and
@@ -253,9 +253,9 @@ def fold(tr, reset):
     """Fold beta*E_hat into the stored weights over the touched rows; with ``reset`` also zero every trace
     (episode end). A reset also drops the cached forward pass (``fwd_info[0] = 0``).
     """
-    c = tr.scalars[0]
-    beta = tr.scalars[1]
     layer = tr.layer
+    c = in_dtype_of(layer, tr.scalars[0])  # a float32 layer is folded in float32 arithmetic: converting
+    beta = in_dtype_of(layer, tr.scalars[1])  # every number to float64 and back made the fold slower
     width = layer.shape[1] // 2
     for n in range(tr.n_touched[0]):
         i = _row(tr.touched_rows[n])
