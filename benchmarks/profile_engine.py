@@ -180,7 +180,13 @@ def main(argv=None):
     parser.add_argument("--gap", type=int, default=24, help="cold instructions that end a range")
     args = parser.parse_args(argv)
     if args.report:
-        report(args.report, args.code or f"{args.report}.code.npz", args.top, args.gap)
+        # The recording process cannot see perf's -o, so it writes perf.data.code.npz unless told otherwise.
+        code = args.code or next(
+            (c for c in (f"{args.report}.code.npz", "perf.data.code.npz") if os.path.exists(c)), None
+        )
+        if code is None or not os.path.exists(code):
+            parser.error(f"no code dump for {args.report}: pass --code (recordings write perf.data.code.npz)")
+        report(args.report, code, args.top, args.gap)
     else:
         episodes = args.episodes or (20 if args.task == "robot" else 10000)
         record(args.task, args.method, args.dtype, episodes, args.repeats, args.code or "perf.data.code.npz")
