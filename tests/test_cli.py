@@ -125,7 +125,11 @@ def test_train_stopped_by_ctrl_c_or_sigterm_says_so_in_one_line(tmp_path, monkey
 
     def stopped(*args, **kwargs):
         os.kill(os.getpid(), sig)  # as if from the terminal or a batch scheduler, while learning
-        time.sleep(5)
+        # Short sleeps, not one long one: the kernel may hand a process-directed signal to another thread
+        # (an earlier test's Ray or tqdm thread), which does not cut the main thread's sleep short; Python
+        # then raises in the main thread at its next check, between two of these sleeps.
+        for _ in range(100):
+            time.sleep(0.05)
         raise AssertionError("the signal did not stop the run")
 
     def unhandled(signum, frame):  # instead of SIGTERM's default, which would end the whole test session
