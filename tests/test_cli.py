@@ -137,11 +137,15 @@ def test_train_stopped_by_ctrl_c_or_sigterm_says_so_in_one_line(tmp_path, monkey
 
     monkeypatch.setattr(train_module, "train", stopped)
     signal.signal(signal.SIGTERM, unhandled)
+    # Python's own Ctrl-C handler, as in a fresh `ferl` process: an earlier test's library may have left
+    # another one (or SIG_IGN) in this process, and then the SIGINT never became a KeyboardInterrupt.
+    previous_sigint = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         result = invoke("train", "gridworld", "--out", str(tmp_path / "run"), "--no-progress")
         assert signal.getsignal(signal.SIGTERM) is unhandled  # put back after the run
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        signal.signal(signal.SIGINT, previous_sigint)
     assert result.exit_code == code, result.output
     assert f"{word}: the run into {tmp_path / 'run'} did not finish" in " ".join(result.output.split())
     assert "Traceback" not in result.output
