@@ -125,10 +125,7 @@ def test_train_stopped_by_ctrl_c_or_sigterm_says_so_in_one_line(tmp_path, monkey
 
     def stopped(*args, **kwargs):
         os.kill(os.getpid(), sig)  # as if from the terminal or a batch scheduler, while learning
-        # Short sleeps, not one long one: the kernel may hand a process-directed signal to another thread
-        # (an earlier test's Ray or tqdm thread), which does not cut the main thread's sleep short; Python
-        # then raises in the main thread at its next check, between two of these sleeps.
-        for _ in range(100):
+        for _ in range(100):  # Python raises the KeyboardInterrupt between two of these sleeps
             time.sleep(0.05)
         raise AssertionError("the signal did not stop the run")
 
@@ -137,8 +134,9 @@ def test_train_stopped_by_ctrl_c_or_sigterm_says_so_in_one_line(tmp_path, monkey
 
     monkeypatch.setattr(train_module, "train", stopped)
     signal.signal(signal.SIGTERM, unhandled)
-    # Python's own Ctrl-C handler, as in a fresh `ferl` process: an earlier test's library may have left
-    # another one (or SIG_IGN) in this process, and then the SIGINT never became a KeyboardInterrupt.
+    # Python's own Ctrl-C handler, as in a `ferl` started from a terminal. A test run started in the
+    # background by a shell without job control (`cmd &` in a script) inherits SIGINT ignored, and Python
+    # then keeps it ignored: the SIGINT never became a KeyboardInterrupt and this test failed.
     previous_sigint = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         result = invoke("train", "gridworld", "--out", str(tmp_path / "run"), "--no-progress")
