@@ -16,8 +16,7 @@ import functools
 import hashlib
 from pathlib import Path
 
-import numpy as np
-from numba import njit, types
+from numba import njit
 from numba.core import caching
 from numba.core.dispatcher import Dispatcher
 from numba.extending import overload
@@ -126,6 +125,5 @@ def in_dtype_of(array, x):
 
 @overload(in_dtype_of, inline="always")
 def _in_dtype_of(array, x):
-    if array.dtype == types.float32:
-        return lambda array, x: np.float32(x)
-    return lambda array, x: np.float64(x)
+    dtype = array.dtype  # a Numba number type, which converts when called, as numpy's scalar types do
+    return lambda array, x: dtype(x)

@@ -66,11 +66,7 @@ def test_float32_fold_runs_in_float32_arithmetic(reset):
     """W += beta * E_hat and E_hat *= c with beta and c rounded to float32 first: the same numbers as numpy's
     float32 arithmetic, not float64 products rounded afterwards (which differ in some of these elements)."""
     rng = np.random.default_rng(0)
-    params = {"W": rng.normal(size=(300, 20)).astype(np.float32), "b_state": np.zeros(300, np.float32)}
-    params["U"] = np.zeros((4, 20), np.float32)
-    params["b_action"] = np.zeros(4, np.float32)
-    params["b_hidden"] = np.zeros(20, np.float32)
-    tr = traces_module.make_traces(params)
+    tr = traces_module.make_traces(FreeEnergyQ(300, 4, 20, seed=0).astype(np.float32).params)
     M = tr.width
     tr.layer[:, M:] = rng.normal(size=(300, M)).astype(np.float32) * 37.0
     rows = np.arange(0, 300, 2)
