@@ -166,6 +166,10 @@ def report(perf_data, code_path, top, gap):
             print(f"   {100 * hits / n_code:5.2f} %  {address:#x}  {text}")
 
 
+#: Where a recording writes its code dump: the recording process cannot see perf's ``-o``.
+DEFAULT_CODE = "perf.data.code.npz"
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("task", nargs="?", choices=["gridworld", "robot"], default="gridworld")
@@ -174,22 +178,21 @@ def main(argv=None):
                         help="both: float64 and float32 by turns in one recording")  # fmt: skip
     parser.add_argument("--episodes", type=int, default=None, help="per repeat (default 10000; robot 20)")
     parser.add_argument("--repeats", type=int, default=2)
-    parser.add_argument("--code", default=None, help="code dump (default: perf.data.code.npz)")
+    parser.add_argument("--code", default=None, help=f"code dump (default: {DEFAULT_CODE})")
     parser.add_argument("--report", metavar="PERF_DATA", help="analyse a recording instead of running")
     parser.add_argument("--top", type=int, default=12, help="address ranges to print")
     parser.add_argument("--gap", type=int, default=24, help="cold instructions that end a range")
     args = parser.parse_args(argv)
     if args.report:
-        # The recording process cannot see perf's -o, so it writes perf.data.code.npz unless told otherwise.
         code = args.code or next(
-            (c for c in (f"{args.report}.code.npz", "perf.data.code.npz") if os.path.exists(c)), None
+            (c for c in (f"{args.report}.code.npz", DEFAULT_CODE) if os.path.exists(c)), None
         )
         if code is None or not os.path.exists(code):
-            parser.error(f"no code dump for {args.report}: pass --code (recordings write perf.data.code.npz)")
+            parser.error(f"no code dump for {args.report}: pass --code (recordings write {DEFAULT_CODE})")
         report(args.report, code, args.top, args.gap)
     else:
         episodes = args.episodes or (20 if args.task == "robot" else 10000)
-        record(args.task, args.method, args.dtype, episodes, args.repeats, args.code or "perf.data.code.npz")
+        record(args.task, args.method, args.dtype, episodes, args.repeats, args.code or DEFAULT_CODE)
 
 
 if __name__ == "__main__":
