@@ -113,7 +113,9 @@ def test_library_warnings_are_one_line(tmp_path):
     (broken / "run.json").write_text("{not json")
     result = invoke("report", str(tmp_path))
     assert result.exit_code == 2
-    assert f"warning: {broken}: left out of the summary" in " ".join(result.output.split())
+    assert f"warning: left out of the report: {broken}/run.json: not valid JSON" in " ".join(
+        result.output.split()
+    )
     assert "UserWarning" not in result.output and "sweep.py" not in result.output
 
 

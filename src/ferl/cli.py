@@ -9,7 +9,6 @@ one line saying what was kept, and exit status 130 or 143.
 from __future__ import annotations
 
 import enum
-import signal
 import warnings
 from contextlib import contextmanager
 from functools import partial
@@ -74,45 +73,38 @@ def _main(
     warnings.showwarning = show
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where Ctrl-C raises KeyboardInterrupt (see :func:`stop_on_sigterm`)."""
-
-
 @contextmanager
 def stop_on_sigterm():
-    """Within the block, SIGTERM raises :class:`Terminated`, so that it stops a run or a sweep as Ctrl-C
-    does: the sweep's workers are stopped, finished runs and files are kept, the message is one line."""
+    """Within the block, SIGTERM stops a run or a sweep as Ctrl-C does: the sweep's workers are stopped,
+    finished runs and files are kept, the message is one line (:mod:`ferl.experiments.interrupts`)."""
+    from ferl.experiments.interrupts import raise_on_sigterm
 
-    def handler(signum, frame):
-        raise Terminated
-
-    try:
-        previous = signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread (the CLI called from a thread): leave SIGTERM alone
+    with raise_on_sigterm():
         yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def exit_interrupted(exc: KeyboardInterrupt, kept: str):
     """One line for a Ctrl-C or SIGTERM, naming what was ``kept``; exit status 128 + the signal number."""
+    from ferl.experiments.interrupts import Terminated
+
     what, code = ("terminated", 143) if isinstance(exc, Terminated) else ("interrupted", 130)
-    err_console.print(f"[bold red]{what}:[/] {kept}", highlight=False, soft_wrap=True)
+    err_console.print(f"[bold red]{what}:[/] {escape(kept)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=code)
 
 
-def fail(message: str):
-    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+def fail(message):
+    """One red line and exit status 2; the message is taken literally (paths, TOML keys and pip extras
+    hold brackets that rich would read as markup)."""
+    err_console.print(f"[bold red]error:[/] {escape(str(message))}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
 
 
 MethodOpt = Annotated[Method, typer.Option("--method", "-m", help="Learning method.")]
 Tau0Opt = Annotated[float | None, typer.Option(help="Initial softmax temperature tau0 (eq. 14).")]
 TaukOpt = Annotated[float | None, typer.Option(help="Temperature discount rate tauk (eq. 14).")]
-SeedOpt = Annotated[int, typer.Option(help="Run seed (environment, initialisation and policy streams).")]
+SeedOpt = Annotated[
+    int, typer.Option(min=0, help="Run seed (environment, initialisation and policy streams).")
+]
 OutOpt = Annotated[Path | None, typer.Option("--out", "-o", help="Directory for the run's files.")]
 AlphaOpt = Annotated[float | None, typer.Option(help="Learning rate [Table 1: 0.01*Z or 0.001].")]
 GammaOpt = Annotated[float | None, typer.Option(help="Discount factor [Table 1].")]
@@ -124,6 +116,16 @@ ScaleOpt = Annotated[
 DtypeOpt = Annotated[Dtype, typer.Option(help="Floating-point type of the weights.")]
 BiasOpt = Annotated[float, typer.Option(help="Std of the initial RBM biases (paper silent; 0).")]
 ProgressOpt = Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")]
+OverwriteOpt = Annotated[
+    bool, typer.Option("--overwrite", help="Replace a finished (or checkpointed) run in the --out directory.")
+]
+ResumeOpt = Annotated[
+    bool,
+    typer.Option(
+        "--resume",
+        help="Go on from the checkpoint of an interrupted run in --out (same options as the first time).",
+    ),
+]
 
 
 def _scale_value(scale):
@@ -135,11 +137,19 @@ def _scale_value(scale):
         fail(f"--scale must be a positive number or 'sqrt_inputs', got {scale!r}")
 
 
-def _run_and_report(config, out, progress):
+def _run_and_report(config, out, progress, overwrite=False, resume=False):
     from ferl.data.mnist import MnistError
-    from ferl.experiments.train import train
+    from ferl.experiments import results
+    from ferl.experiments.train import check_out_dir, train
 
     out = out or Path("runs") / f"{config.task}-{config.method}-seed{config.seed}"
+    if resume and not overwrite and results.is_finished(out):
+        _say(f"{out} holds a finished run already; nothing to resume (--overwrite to run it again)")
+        raise typer.Exit()
+    try:
+        check_out_dir(out, overwrite=overwrite, resume=resume)
+    except (ValueError, OSError) as exc:
+        fail(exc)
     bar = Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(bar_width=20),
@@ -154,10 +164,16 @@ def _run_and_report(config, out, progress):
 
     with bar:
         task_id = bar.add_task(
-            f"{config.method} {config.task}", total=config.episodes, reward=0.0, steps=0.0, tau=config.tau0
+            escape(f"{config.method} {config.task}"),
+            total=config.episodes,
+            reward=0.0,
+            steps=0.0,
+            tau=config.tau0,
         )
 
         def on_progress(records):
+            if not len(records["reward"]):  # diverged in the first episode: nothing to show
+                return
             recent = slice(max(0, len(records["reward"]) - 100), None)
             bar.update(
                 task_id,
@@ -169,11 +185,17 @@ def _run_and_report(config, out, progress):
 
         try:
             with stop_on_sigterm():
-                result = train(config, out, on_progress=on_progress)
+                result = train(config, out, on_progress=on_progress, overwrite=overwrite, resume=resume)
         except KeyboardInterrupt as exc:
-            exit_interrupted(exc, f"the run into {out} did not finish (no run.json); run the command again")
+            kept = (
+                f"the run into {out} did not finish (no run.json); its last checkpoint (at most 30 s of "
+                "learning old) is kept: add --resume to the same command to go on from it"
+            )
+            exit_interrupted(exc, kept)
+        except MemoryError:
+            fail(f"not enough memory for this run ({config.hidden} hidden nodes, {config.dtype})")
         except (ValueError, MnistError, OSError) as exc:
-            fail(str(exc))
+            fail(exc)
     _print_summary(result.summary, out)
     return result
 
@@ -207,7 +229,7 @@ def _print_summary(summary, out):
     rows.append(("data", summary["data_source"]))
     rows.append(("results", str(out)))
     for key, value in rows:
-        table.add_row(key, value)
+        table.add_row(escape(key), escape(value))
     console.print(table)
 
 
@@ -235,6 +257,8 @@ def train_gridworld(
         ),
     ] = None,
     progress: ProgressOpt = True,
+    overwrite: OverwriteOpt = False,
+    resume: ResumeOpt = False,
 ):
     """The digit floor gridworld (section 2.4) with the Table 1 settings of METHOD."""
     env_kwargs = {"images_per_state": images_per_state}
@@ -242,18 +266,18 @@ def train_gridworld(
         env_kwargs["mnist_path"] = str(mnist)
     settings = dict(episodes=episodes, seed=seed, tau0=tau0, tauk=tauk, alpha=alpha, gamma=gamma, lam=lam)
     settings.update(hidden=hidden, scale=scale, dtype=dtype, bias_init_std=bias_init_std)
-    _resolve_and_train("gridworld", method, settings, env_kwargs, out, progress)
+    _resolve_and_train("gridworld", method, settings, env_kwargs, out, progress, overwrite, resume)
 
 
-def _resolve_and_train(task, method, settings, env_kwargs, out, progress):
+def _resolve_and_train(task, method, settings, env_kwargs, out, progress, overwrite, resume):
     from ferl.experiments.config import resolve_config
 
     settings = dict(settings, scale=_scale_value(settings["scale"]), dtype=settings["dtype"].value)
     try:
         config = resolve_config(task, method.value, env_kwargs=env_kwargs, **settings)
     except ValueError as exc:
-        fail(str(exc))
-    _run_and_report(config, out, progress)
+        fail(exc)
+    _run_and_report(config, out, progress, overwrite, resume)
 
 
 class CollisionRule(enum.StrEnum):
@@ -281,6 +305,8 @@ def train_robot(
         CollisionRule, typer.Option(help="Slide along walls and blocks, or stay in place.")
     ] = CollisionRule.slide,
     progress: ProgressOpt = True,
+    overwrite: OverwriteOpt = False,
+    resume: ResumeOpt = False,
 ):
     """The robot visual navigation task (section 2.5) with G goals and the paper's settings of METHOD."""
     if isinstance(goals, bool) or goals not in (1, 2, 3, 4):
@@ -288,7 +314,7 @@ def train_robot(
     settings = dict(episodes=episodes, seed=seed, tau0=tau0, tauk=tauk, alpha=alpha, gamma=gamma, lam=lam)
     settings.update(hidden=hidden, scale=scale, dtype=dtype, bias_init_std=bias_init_std)
     env_kwargs = {"n_goals": goals, "collision_rule": collision_rule.value}
-    _resolve_and_train("robot", method, settings, env_kwargs, out, progress)
+    _resolve_and_train("robot", method, settings, env_kwargs, out, progress, overwrite, resume)
 
 
 class BenchTask(enum.StrEnum):
@@ -378,14 +404,12 @@ BackendOpt = Annotated[
 AddressOpt = Annotated[
     str | None, typer.Option(help="Ray cluster address ('auto', 'ray://host:10001'); default a local Ray.")
 ]
+YesOpt = Annotated[
+    bool, typer.Option("--yes", help="Run a sweep of more than 10,000 runs without refusing it.")
+]
 SweepOutOpt = Annotated[
     Path | None, typer.Option("--out", "-o", help="Sweep directory (default: results/NAME).")
 ]
-
-
-def _fail_text(message):
-    """:func:`fail` with a message taken literally (paths, TOML keys and pip extras contain brackets)."""
-    fail(escape(str(message)))
 
 
 def _say(message, markup=""):
@@ -395,7 +419,7 @@ def _say(message, markup=""):
 def _execute_sweep(configs, out, jobs, backend, address, progress):
     """Run a validated sweep with a progress display and a result table."""
     from ferl.experiments.backends import BackendUnavailable, default_jobs, import_ray
-    from ferl.experiments.sweep import finished_runs, run_name, run_sweep
+    from ferl.experiments.sweep import finished_runs, run_name, run_sweep, unfinished_runs
 
     if address is not None and backend is not Backend.ray:
         fail("--address applies to --backend ray only")
@@ -403,9 +427,11 @@ def _execute_sweep(configs, out, jobs, backend, address, progress):
         try:
             import_ray()
         except BackendUnavailable as exc:
-            _fail_text(exc)
+            fail(exc)
     names = {run_name(c) for c in configs}
     finished = {p.name for p in finished_runs(out)}
+    for _, reason in unfinished_runs(out):
+        warnings.warn(f"not finished, to be redone: {reason}", stacklevel=1)
     todo = len(names - finished)
     workers = min(jobs or default_jobs(), max(todo, 1))
     where = (
@@ -436,7 +462,7 @@ def _execute_sweep(configs, out, jobs, backend, address, progress):
     except KeyboardInterrupt as exc:
         exit_interrupted(exc, "finished runs are kept; run the same command to resume")
     except (BackendUnavailable, ValueError, OSError) as exc:
-        _fail_text(exc)
+        fail(exc)
     table = Table(title="sweep", show_header=False)
     rows = [
         ("runs", str(outcome.total)),
@@ -467,14 +493,16 @@ def _execute_sweep(configs, out, jobs, backend, address, progress):
 
 def _write_report(out):
     """Call ferl.analysis.report.write_report(out); a clear message if that module is not installed."""
-    from ferl.experiments.sweep import finished_runs, write_summary
+    from ferl.experiments.sweep import finished_runs, unfinished_runs, write_summary
 
+    for _, reason in unfinished_runs(out):
+        warnings.warn(f"left out of the report: {reason}", stacklevel=1)
     if not finished_runs(out):
-        _fail_text(f"{out}: no finished runs here (no {out}/runs/<run>/run.json); run a sweep into it first")
+        fail(f"{out}: no finished runs here (no {out}/runs/<run>/run.json); run a sweep into it first")
     try:
         write_summary(out)  # the report reads a summary that agrees with the run directories
     except OSError as exc:
-        _fail_text(exc)
+        fail(exc)
     try:
         from ferl.analysis.report import write_report
     except ModuleNotFoundError as exc:
@@ -490,7 +518,7 @@ def _write_report(out):
     try:
         written = write_report(out)
     except (ValueError, OSError) as exc:
-        _fail_text(f"report: {exc}")
+        fail(f"report: {exc}")
     if isinstance(written, dict):
         _say("report written:")
         for name, path in written.items():
@@ -508,20 +536,33 @@ def sweep(
     backend: BackendOpt = Backend.local,
     address: AddressOpt = None,
     progress: ProgressOpt = True,
+    yes: YesOpt = False,
 ):
     """Run every combination of a sweep file; finished runs are skipped, so rerun to resume."""
-    from ferl.experiments.sweep import load_sweep_spec
+    from ferl.experiments.sweep import expand_spec, read_sweep_spec
 
     try:
-        configs = load_sweep_spec(config)
+        spec = read_sweep_spec(config)
+        _confirm_size(spec, yes)
+        configs = expand_spec(spec)
     except ValueError as exc:
-        _fail_text(exc)
+        fail(exc)
     outcome = _execute_sweep(configs, out or Path("results") / config.stem, jobs, backend, address, progress)
     if not outcome.ok:
         raise typer.Exit(code=1)
 
 
-def _reproduce(preset, quick, runs, episodes, methods, out, jobs, backend, address, progress):
+def _confirm_size(spec, yes):
+    """Refuse a sweep of more than CONFIRM_ABOVE runs unless ``--yes`` was given."""
+    from ferl.experiments.sweep_spec import CONFIRM_ABOVE
+
+    if spec.n_runs > CONFIRM_ABOVE and not yes:
+        raise ValueError(
+            f"{spec.source}: {spec.n_runs:,} runs, more than {CONFIRM_ABOVE:,}; pass --yes to run them all"
+        )
+
+
+def _reproduce(preset, quick, runs, episodes, methods, out, jobs, backend, address, progress, yes=False):
     from ferl.experiments.config import METHODS
     from ferl.experiments.sweep import expand_spec, preset_path, read_sweep_spec
 
@@ -531,7 +572,7 @@ def _reproduce(preset, quick, runs, episodes, methods, out, jobs, backend, addre
         method_list = [m.strip() for m in methods.split(",") if m.strip()]
         bad = [m for m in method_list if m not in METHODS]
         if bad or not method_list:
-            _fail_text(
+            fail(
                 f"--methods: unknown method {bad[0] if bad else methods!r} (choose from {', '.join(METHODS)})"
             )
         method_list = list(dict.fromkeys(method_list))
@@ -539,9 +580,10 @@ def _reproduce(preset, quick, runs, episodes, methods, out, jobs, backend, addre
         spec = read_sweep_spec(preset_path(name)).with_overrides(
             runs=runs, episodes=episodes, methods=method_list
         )
+        _confirm_size(spec, yes)
         configs = expand_spec(spec)
     except ValueError as exc:
-        _fail_text(exc)
+        fail(exc)
     out = out or Path("results") / name
     outcome = _execute_sweep(configs, out, jobs, backend, address, progress)
     if outcome.done or outcome.skipped:
@@ -581,9 +623,10 @@ def reproduce_gridworld(
     backend: BackendOpt = Backend.local,
     address: AddressOpt = None,
     progress: ProgressOpt = True,
+    yes: YesOpt = False,
 ):
     """Digit floor study (section 3.1): 3 methods x 9 exploration schedules x 20 runs, then the report."""
-    _reproduce("gridworld", quick, runs, episodes, methods, out, jobs, backend, address, progress)
+    _reproduce("gridworld", quick, runs, episodes, methods, out, jobs, backend, address, progress, yes)
 
 
 @reproduce_app.command("robot")
@@ -600,9 +643,10 @@ def reproduce_robot(
     backend: BackendOpt = Backend.local,
     address: AddressOpt = None,
     progress: ProgressOpt = True,
+    yes: YesOpt = False,
 ):
     """Robot navigation study (section 3.2): 1-4 goals x 3 methods x 10 runs, then the report."""
-    _reproduce("robot", quick, runs, episodes, methods, out, jobs, backend, address, progress)
+    _reproduce("robot", quick, runs, episodes, methods, out, jobs, backend, address, progress, yes)
 
 
 @app.command()
@@ -623,12 +667,12 @@ def _animate_start(case, start, goal):
     if case is not None:
         parts = case.split("->")
         if len(parts) != 2:
-            _fail_text(f"--case must look like S->NE (start area->goal corner), got {case!r}")
+            fail(f"--case must look like S->NE (start area->goal corner), got {case!r}")
         start, goal = (p.strip() for p in parts)
     if start is not None and start.upper() not in START_AREAS:
-        _fail_text(f"unknown start area {start!r} (choose from {', '.join(START_AREAS)})")
+        fail(f"unknown start area {start!r} (choose from {', '.join(START_AREAS)})")
     if goal is not None and goal.upper() not in CORNERS:
-        _fail_text(f"unknown goal corner {goal!r} (choose from {', '.join(CORNERS)})")
+        fail(f"unknown goal corner {goal!r} (choose from {', '.join(CORNERS)})")
     return (start.upper() if start else None), (goal.upper() if goal else None)
 
 
@@ -668,7 +712,9 @@ def animate(
     out: Annotated[
         Path, typer.Option("--out", "-o", help="Animation file (.gif, or .mp4 with imageio).")
     ] = Path("episode.gif"),
-    seed: Annotated[int, typer.Option(help="Episode seed (wheel noise; start and goal when not given).")] = 0,
+    seed: Annotated[
+        int, typer.Option(min=0, help="Episode seed (wheel noise; start and goal when not given).")
+    ] = 0,
     max_steps: Annotated[int, typer.Option(min=0, help="Stop the episode after this many steps.")] = 2000,
 ):
     """Record the end-of-learning policy of a finished robot run as an animation of one episode."""
@@ -682,23 +728,23 @@ def animate(
     from ferl.experiments.train import load_run
 
     if not run_dir.is_dir():
-        _fail_text(f"{run_dir}: no such run directory")
+        fail(f"{run_dir}: no such run directory")
     if not (run_dir / results.RUN_FILE).is_file():
-        _fail_text(f"{run_dir}: not a finished run (no {results.RUN_FILE})")
+        fail(f"{run_dir}: not a finished run (no {results.RUN_FILE})")
     try:
         task = results.read_run(run_dir)["config"]["task"]
     except (ValueError, KeyError, OSError) as exc:
-        _fail_text(f"{run_dir}: cannot read {results.RUN_FILE}: {exc}")
+        fail(f"{run_dir}: cannot read {results.RUN_FILE}: {exc}")
     if task != "robot":
-        _fail_text(f"{run_dir}: not a robot run (task {task!r}); ferl animate shows the robot task only")
+        fail(f"{run_dir}: not a robot run (task {task!r}); ferl animate shows the robot task only")
     area, corner = _animate_start(case, start, goal)
     if out.suffix.lower() not in (".gif", ".mp4"):
-        _fail_text(f"--out must end in .gif or .mp4, got {str(out)!r}")
+        fail(f"--out must end in .gif or .mp4, got {str(out)!r}")
     try:
         stored = load_run(run_dir)
         env = gym.make("ferl/VisualNavigation-v0", render_mode="rgb_array", **stored.config.env_kwargs)
     except (ValueError, OSError, KeyError) as exc:
-        _fail_text(f"{run_dir}: cannot load the run: {exc}")
+        fail(f"{run_dir}: cannot load the run: {exc}")
     approximator = stored.approximator
     # The end-of-learning softmax policy, as for Figure 8 (see ferl.analysis.robot_trajectories).
     tau = stored.config.tau0 / (1.0 + stored.config.tauk * stored.summary["episodes_done"])
@@ -719,7 +765,7 @@ def animate(
                 options["goal"] = corner
             outcome = _record_from(env, policy, out, options, seed, max_steps)
     except (ValueError, ImportError, OSError) as exc:
-        _fail_text(exc)
+        fail(exc)
     finally:
         env.close()
     where = f"the centre of start area {area}, facing the wall" if area else "a random start"

@@ -55,6 +55,7 @@ def write_robot_run(directory, method, n_goals, seed, episodes=ROBOT_EPISODES):
         "diverged": False,
         "data_source": "synthetic",
         "ferl_version": "test",
+        "files": results.file_list(directory, [results.EPISODES_FILE]),
     }
     results.write_json(directory / results.RUN_FILE, summary)
 

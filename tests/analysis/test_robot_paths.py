@@ -86,6 +86,9 @@ def write_run(root, method, n_goals, seed, cases=figure8.CASES, trajectories=Tru
         "failed_pairs": [],
         "evaluation": {c: {"reached": True, "steps": N_STEPS} for c in cases} if trajectories else {},
         "ferl_version": "test",
+        "files": results.file_list(
+            directory, [results.EPISODES_FILE] + ([results.TRAJECTORIES_FILE] if trajectories else [])
+        ),
     }
     results.write_json(directory / results.RUN_FILE, summary)
     return directory

@@ -15,6 +15,7 @@ def summary(alpha, seed, success, reward, images=20):
         "success": success,
         "final_mean_reward": reward,
         "final_mean_steps": 10.0 if success else 500.0,
+        "files": {},  # a finished run that lists no data files (the table reads run.json only)
     }
 
 

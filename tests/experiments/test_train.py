@@ -92,8 +92,33 @@ def test_interrupted_run_leaves_no_completion_marker(tmp_path, monkeypatch):
 
     monkeypatch.setattr(results, "write_episodes", broken)
     with pytest.raises(KeyboardInterrupt):
-        train(config, out)
+        train(config, out, overwrite=True)
     assert not (out / "run.json").exists(), "a stale run.json would make an unfinished rerun look complete"
+
+
+def test_a_finished_run_is_never_replaced_by_accident(tmp_path):
+    out = tmp_path / "run"
+    config = resolve_config("gridworld", "nnrl", episodes=5, seed=0)
+    train(config, out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    with pytest.raises(FileExistsError, match="finished run"):
+        train(config, out)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+@pytest.mark.parametrize(
+    "env_kwargs", [{"images_per_state": 0}, {"mnist_path": "/nonexistent"}], ids=["images", "mnist"]
+)
+def test_a_rejected_overwrite_leaves_the_finished_run_intact(tmp_path, env_kwargs):
+    """Input that fails late (building the environment) must not touch the run already there."""
+    out = tmp_path / "run"
+    train(resolve_config("gridworld", "nnrl", episodes=5, seed=0), out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    bad = resolve_config("gridworld", "nnrl", episodes=5, seed=0, env_kwargs=env_kwargs)
+    with pytest.raises((ValueError, OSError)):
+        train(bad, out, overwrite=True)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert results.is_finished(out)
 
 
 def test_diverging_run_is_recorded(tmp_path):

@@ -83,17 +83,15 @@ class Run:
 
 def load_runs(out_dir):
     """``(runs, problems)``: the finished runs under ``OUT/runs`` and a line per directory left out."""
-    root = Path(out_dir) / "runs"
-    runs, problems = [], []
-    if not root.is_dir():
-        return runs, problems
-    for path in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
-        if not (path / results.RUN_FILE).is_file():
-            continue
+    from ferl.experiments.sweep import finished_runs, unfinished_runs
+
+    runs = []
+    for path in finished_runs(out_dir):
         try:
-            runs.append(Run(path, results.read_run(path)))
-        except ValueError as exc:
-            problems.append(str(exc))
+            runs.append(Run(path, results.check_finished(path)))
+        except ValueError:  # changed since the scan: reported with the unfinished ones below
+            pass
+    problems = [reason for _, reason in unfinished_runs(out_dir)]
     return runs, problems
 
 

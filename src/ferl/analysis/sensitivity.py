@@ -27,14 +27,11 @@ def _flat_config(summary):
 
 def finished_summaries(out_dir):
     """run.json of every finished run under ``out_dir/runs``."""
-    runs_dir = Path(out_dir) / "runs"
-    if not runs_dir.is_dir():
+    from ferl.experiments.sweep import finished_runs
+
+    if not (Path(out_dir) / "runs").is_dir():
         raise ValueError(f"{out_dir}: no runs/ directory")
-    out = []
-    for run_dir in sorted(runs_dir.iterdir()):
-        if run_dir.name.startswith(".") or not (run_dir / results.RUN_FILE).is_file():
-            continue
-        out.append(results.read_run(run_dir))
+    out = [results.check_finished(run_dir) for run_dir in finished_runs(out_dir)]
     if not out:
         raise ValueError(f"{out_dir}: no finished runs")
     return out

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
 import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from ferl.atomic import atomic_path
 
 
 def as_sparse(state, n_inputs):
@@ -94,10 +95,8 @@ class ActionValueFunction:
             "n_hidden": self.n_hidden,
             **self._extra_state(),
         }
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as f:
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
             np.savez(f, __meta__=np.array(json.dumps(meta)), **self.params)
-        os.replace(tmp, path)
 
 
 def load_approximator(path):
@@ -107,6 +106,8 @@ def load_approximator(path):
 
     classes = {"FreeEnergyQ": FreeEnergyQ, "NeuralNetQ": NeuralNetQ}
     path = Path(path)
+    if path.is_file() and not zipfile.is_zipfile(path):
+        raise ValueError(f"{path}: not a ferl parameter file (not a NumPy .npz archive)")
     try:
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(str(data["__meta__"]))

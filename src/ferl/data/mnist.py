@@ -196,6 +196,8 @@ def _read_idx(file: Path, magic: int) -> np.ndarray:
 
 def _npz_pool(file: Path) -> DigitPool:
     """Pool from a Keras-style ``mnist.npz`` (keys ``x_train``, ``y_train``)."""
+    if not zipfile.is_zipfile(file):
+        raise MnistError(f"MNIST file {file}: not a NumPy .npz archive (a zip file)")
     try:
         with np.load(file, allow_pickle=False) as npz:
             missing = {"x_train", "y_train"} - set(npz.files)

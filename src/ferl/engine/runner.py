@@ -94,20 +94,24 @@ def load_kernels(agent: SarsaLambda, env, *, seed=None):
     return time.perf_counter() - start
 
 
-def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=None):
+def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=None, resume=False):
     """Learn for ``n_episodes`` episodes; returns per-episode arrays (``episode``, ``reward``, ``steps``,
     ``tau``, and for the robot task ``goal``, ``start_area`` and ``collisions``).
 
     ``seed`` seeds the environment's first reset (as ``SarsaLambda.learn`` does). ``on_chunk(records)`` is
     called after every ``chunk`` episodes with the arrays so far, for progress displays. Raises
     :class:`DivergedError` when Q becomes NaN or infinite; the episodes before it are in its ``records``.
+
+    ``resume=True`` goes on from a state restored at an episode boundary
+    (:func:`ferl.engine.checkpoint.restore_checkpoint`): no first reset, and the first episode starts as
+    every later episode does (its images, or the robot's pose and goal, drawn anew).
     """
     if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 0:
         raise ValueError(f"n_episodes must be an integer >= 0, got {n_episodes!r}")
     run_chunk, default_steps = _compiled_loop(env)
     check_env(agent.approximator, env)
     if run_chunk is None:
-        out = agent.learn(env, n_episodes, seed=seed)
+        out = agent.learn(env, n_episodes, seed=None if resume else seed)
         return {k: np.array([r[k] for r in out]) for k in RECORD_KEYS}
 
     max_steps = _max_steps(env, default_steps)
@@ -119,8 +123,8 @@ def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=
     done_total = 0
     while done_total < n_episodes:
         n = min(chunk, n_episodes - done_total)
-        reset_first = done_total > 0  # the first episode starts from this reset, as in SarsaLambda.learn
-        if done_total == 0:
+        reset_first = done_total > 0 or resume  # else the first episode starts from this reset, as in learn
+        if done_total == 0 and not resume:
             env.reset(seed=seed)
         first = agent.episodes_done
         done, out = run_chunk(agent, env, first, n, reset_first, max_steps)

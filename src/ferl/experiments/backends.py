@@ -8,12 +8,10 @@ backends yield ``(index, payload)`` pairs as runs finish, in any order, and the 
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import traceback
 from collections.abc import Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 
 from ferl.experiments.config import RunConfig
 
@@ -25,17 +23,24 @@ class BackendUnavailable(RuntimeError):
     """The requested backend cannot be used here (Ray not installed, cluster unreachable)."""
 
 
-def execute_run(config: RunConfig) -> dict:
+def execute_run(config: RunConfig, checkpoint=None) -> dict:
     """Learn one run; ``{"ok": True, records, summary, approximator, trajectories}`` or
     ``{"ok": False, error, traceback}``.
 
     A run that diverges is a normal result (``summary["diverged"]``); only an exception (a bug, a
-    missing data file) gives ``ok: False``.
+    missing data file) gives ``ok: False``. With a ``checkpoint`` path the run saves its state there as it
+    goes and, if a checkpoint of the same run and code is there already, goes on from it (one of another
+    run or of other code is discarded).
     """
     try:
+        from ferl.engine.checkpoint import CheckpointMismatch
         from ferl.experiments.train import train
 
-        result = train(config)
+        try:
+            result = train(config, checkpoint=checkpoint, resume=checkpoint is not None)
+        except CheckpointMismatch:
+            Path(checkpoint).unlink(missing_ok=True)
+            result = train(config, checkpoint=checkpoint)
         return {
             "ok": True,
             "records": result.records,
@@ -60,47 +65,22 @@ def default_jobs() -> int:
         return os.cpu_count() or 1
 
 
-def _mp_context():
-    # fork is unsafe once threads exist (numba, rich's refresh thread); forkserver starts workers from a
-    # clean server process with ferl already imported, so a worker starts fast and loads the numba cache.
-    if "forkserver" in multiprocessing.get_all_start_methods():
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["ferl.experiments.train"])
-        return ctx
-    return multiprocessing.get_context("spawn")
-
-
-def run_inline(configs: list[RunConfig]) -> Iterator[tuple[int, dict]]:
+def run_inline(configs: list[RunConfig], checkpoints=None) -> Iterator[tuple[int, dict]]:
     """One run after the other in this process (``jobs=1``)."""
     for i, config in enumerate(configs):
-        yield i, execute_run(config)
+        yield i, execute_run(config, checkpoints[i] if checkpoints else None)
 
 
-def run_local(configs: list[RunConfig], jobs: int) -> Iterator[tuple[int, dict]]:
-    """A ``ProcessPoolExecutor`` of ``jobs`` worker processes."""
+def run_local(configs: list[RunConfig], jobs: int, checkpoints=None) -> Iterator[tuple[int, dict]]:
+    """A pool of ``jobs`` worker processes (:mod:`ferl.experiments.workers`); ``jobs=1`` runs inline."""
     if jobs <= 1 or len(configs) <= 1:
-        yield from run_inline(configs)
+        yield from run_inline(configs, checkpoints)
         return
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(configs)), mp_context=_mp_context())
-    try:
-        futures = {pool.submit(execute_run, c): i for i, c in enumerate(configs)}
-        pending = set(futures)
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
-                try:
-                    payload = fut.result()
-                except BrokenProcessPool as exc:  # a worker was killed (out of memory, signal)
-                    payload = failure(exc, f"a worker process died while running this run: {exc}\n")
-                except Exception as exc:  # the result could not be sent back (pickling)
-                    payload = failure(exc)
-                yield futures[fut], payload
-    except BaseException:  # interrupted (Ctrl-C, the driver stopped reading): stop the workers now
-        for process in (getattr(pool, "_processes", None) or {}).values():
-            process.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
+    from ferl.experiments.workers import WorkerPool
+
+    tasks = [(config, checkpoints[i] if checkpoints else None) for i, config in enumerate(configs)]
+    with WorkerPool(min(jobs, len(configs))) as pool:
+        yield from pool.run(execute_run, tasks)
 
 
 def import_ray():

@@ -19,7 +19,9 @@ tauk        0.01 (robot: 0.01 scaled FERL, 0.002 FERL and NNRL; grid default 0.0
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,6 +38,11 @@ ROBOT_TAUK = {"scaled-ferl": 0.01, "ferl": 0.002, "nnrl": 0.002}
 DEFAULT_TAU0 = 0.5
 GRIDWORLD_DEFAULT_TAUK = 0.01
 DEFAULT_EPISODES = {"gridworld": 10_000, "robot": 2_000}
+#: The most episodes one run may have: far beyond any study (the paper's longest is below 10^5), and
+#: small enough that episode numbers and step totals stay exact in int64 and float64.
+MAX_EPISODES = 10**9
+#: Environment options that a run always records, default or not: they name the task's variant.
+ALWAYS_RECORDED = {"gridworld": (), "robot": ("n_goals",)}
 
 
 @dataclass(frozen=True)
@@ -64,15 +71,51 @@ class RunConfig:
 def _number(name, value, *, low=-math.inf, high=math.inf, low_open=False, integer=False):
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
         raise ValueError(f"{name} must be a number, got {value!r}")
+    if not isinstance(value, int | np.integer) and not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
     if integer and value != int(value):
         raise ValueError(f"{name} must be an integer, got {value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
     too_low = value <= low if low_open else value < low
     if too_low or value > high:
         lo = "(" if low_open else "["
         raise ValueError(f"{name} must be in {lo}{low}, {high}], got {value!r}")
     return int(value) if integer else float(value)
+
+
+def env_defaults(task) -> dict:
+    """The options of ``task``'s environment (keyword arguments of ``gym.make``) and their defaults."""
+    if task == "gridworld":
+        from ferl.envs.digit_floor import DigitFloorEnv
+
+        params = inspect.signature(DigitFloorEnv.__init__).parameters
+        return {k: p.default for k, p in params.items() if k not in ("self", "render_mode")}
+    from ferl.envs.robot_world import RobotWorldConfig
+
+    return {f.name: f.default for f in dataclasses.fields(RobotWorldConfig)}
+
+
+def normalize_env_kwargs(task, env_kwargs) -> dict:
+    """The one recorded form of a run's environment options, so that the same run has the same id
+    however it was asked for (``ferl train``, a sweep, the API): options at their default are left out,
+    except those of :data:`ALWAYS_RECORDED` (the robot's ``n_goals``), which are always written."""
+    defaults = env_defaults(task)
+    out = {}
+    for key, value in sorted(dict(env_kwargs).items()):
+        if key in defaults and key not in ALWAYS_RECORDED[task] and _same(value, defaults[key]):
+            continue
+        out[key] = value
+    for key in ALWAYS_RECORDED[task]:
+        out.setdefault(key, defaults[key])
+    return out
+
+
+def _same(value, default):
+    if isinstance(value, bool) != isinstance(default, bool):
+        return False
+    try:
+        return bool(value == default)
+    except Exception:  # arrays or odd types: keep the option
+        return False
 
 
 def n_inputs_for(task, env_kwargs):
@@ -110,9 +153,9 @@ def resolve_config(
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     if dtype not in DTYPES:
         raise ValueError(f"dtype must be one of {', '.join(DTYPES)}, got {dtype!r}")
-    env_kwargs = dict(env_kwargs or {})
+    env_kwargs = normalize_env_kwargs(task, env_kwargs or {})
     episodes = DEFAULT_EPISODES[task] if episodes is None else episodes
-    episodes = _number("episodes", episodes, low=1, integer=True)
+    episodes = _number("episodes", episodes, low=1, high=MAX_EPISODES, integer=True)
     seed = _number("seed", seed, low=0, high=2**63 - 1, integer=True)
     if tau0 is None:
         tau0 = DEFAULT_TAU0
@@ -125,6 +168,7 @@ def resolve_config(
     hidden = _number("hidden", HIDDEN if hidden is None else hidden, low=1, integer=True)
     bias_init_std = _number("bias_init_std", bias_init_std, low=0.0)
     n_inputs = n_inputs_for(task, env_kwargs)
+    _check_memory(n_inputs, hidden, dtype)
     if method == "nnrl":
         if scale is not None:
             raise ValueError("scale applies to the free-energy methods only, not to nnrl")
@@ -155,6 +199,29 @@ def resolve_config(
         bias_init_std=bias_init_std,
         env_kwargs=env_kwargs,
     )
+
+
+def learner_bytes(n_inputs, hidden, dtype) -> int:
+    """About the memory of a learner: the input layer (weights and their lazy traces, N_s x 2(K+1)) and
+    the scratch and dense traces beside it, in ``dtype``."""
+    return int(n_inputs) * 2 * (int(hidden) + 2) * np.dtype(dtype).itemsize + 64 * int(hidden)
+
+
+def _physical_memory():
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # not available on this system
+        return None
+
+
+def _check_memory(n_inputs, hidden, dtype):
+    need, have = learner_bytes(n_inputs, hidden, dtype), _physical_memory()
+    if have is not None and need > have:
+        raise ValueError(
+            f"hidden must fit in memory: {hidden} hidden nodes need about {need / 2**30:,.1f} GiB for the "
+            f"weights and traces ({n_inputs} inputs, {dtype}), more than this machine's "
+            f"{have / 2**30:,.1f} GiB"
+        )
 
 
 def derive_seeds(seed):

@@ -1,38 +1,52 @@
-"""Result files that are never half-written: every file goes to a temporary name first, then is renamed.
+"""Result files that are never half-written, and the one rule of what makes a run finished.
 
-A run directory holds ``episodes.parquet``, ``params.npz``, ``learning_curve.png`` and, written last,
-``run.json``. A directory without ``run.json`` is an unfinished run.
+A run directory holds ``episodes.parquet``, ``params.npz``, ``learning_curve.png`` (robot runs also
+``trajectories.parquet``) and, written last, ``run.json``. Every file is written through
+:func:`ferl.atomic.atomic_path` (temporary name, fsync, rename, fsync of the directory).
+
+A run is **finished** (:func:`check_finished`) when its ``run.json`` is a JSON object with a valid
+configuration and every data file it lists (``files``: name -> size in bytes; older runs: the
+standard files) exists with that size and opens: the Parquet footer reads, the ``.npz`` archive's
+entries pass their CRC check. Anything less (no ``run.json``, ``{}``, a truncated parquet) is an
+unfinished run that a sweep redoes and a report leaves out with a warning naming the reason.
 """
 
 from __future__ import annotations
 
 import json
-import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ferl.atomic import atomic_path, atomic_write_bytes
+
 RUN_FILE = "run.json"
 EPISODES_FILE = "episodes.parquet"
 PARAMS_FILE = "params.npz"
 CURVE_FILE = "learning_curve.png"
 TRAJECTORIES_FILE = "trajectories.parquet"  # robot task: greedy evaluation paths (Figures 8, 9)
+CHECKPOINT_FILE = "checkpoint.npz"  # an unfinished run's state at an episode boundary (ferl train --resume)
+#: Files a run.json written before the ``files`` list existed must have.
+LEGACY_REQUIRED = (EPISODES_FILE, PARAMS_FILE)
 
-
-def _tmp_path(path: Path) -> Path:
-    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
-
-
-def atomic_write_bytes(path, data: bytes):
-    path = Path(path)
-    tmp = _tmp_path(path)
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+__all__ = [
+    "CHECKPOINT_FILE",
+    "EPISODES_FILE",
+    "PARAMS_FILE",
+    "RUN_FILE",
+    "TRAJECTORIES_FILE",
+    "atomic_write_bytes",
+    "check_finished",
+    "file_list",
+    "is_finished",
+    "read_episodes",
+    "read_run",
+    "write_episodes",
+    "write_json",
+]
 
 
 def write_json(path, obj):
@@ -41,11 +55,9 @@ def write_json(path, obj):
 
 def write_episodes(path, records):
     """Per-episode records (``episode``, ``reward``, ``steps``, ``tau`` ...) as a Parquet table."""
-    path = Path(path)
     table = pa.table({k: np.asarray(v) for k, v in records.items()})
-    tmp = _tmp_path(path)
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
 
 
 def read_episodes(path):
@@ -54,20 +66,89 @@ def read_episodes(path):
     return {name: table.column(name).to_numpy() for name in table.column_names}
 
 
+def file_list(directory, names) -> dict[str, int]:
+    """``{name: size in bytes}`` of the files ``names`` in ``directory`` (for ``run.json``'s ``files``)."""
+    return {name: (Path(directory) / name).stat().st_size for name in names}
+
+
 def read_run(directory):
-    """``run.json`` of a finished run directory; ``ValueError`` when the run is missing or unfinished."""
+    """``run.json`` of a run directory as a dict; ``ValueError`` when it is missing or not a JSON object."""
     path = Path(directory) / RUN_FILE
     if not path.is_file():
         raise ValueError(f"{directory}: no finished run here ({RUN_FILE} missing)")
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
+        summary = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if not isinstance(summary, dict):
+        raise ValueError(f"{path}: not a run summary (a JSON {type(summary).__name__}, not an object)")
+    return summary
 
 
-def start_run_dir(directory):
-    """Create ``directory`` and remove a stale completion marker, so a rerun is never mistaken for done."""
+def _check_file(path: Path, size):
+    if not path.is_file():
+        raise ValueError(f"{path}: missing")
+    if size is not None and path.stat().st_size != size:
+        raise ValueError(f"{path}: {path.stat().st_size} bytes, run.json says {size} (truncated?)")
+    try:
+        if path.suffix == ".parquet":
+            pq.read_metadata(path)  # the footer: a truncated or foreign file fails here
+        elif path.suffix == ".npz":
+            with zipfile.ZipFile(path):  # the central directory, at the end of the file
+                pass
+    except (OSError, ValueError, zipfile.BadZipFile, pa.ArrowException) as exc:
+        raise ValueError(f"{path}: does not open ({exc})") from None
+
+
+#: directory -> (the stats of run.json and its files, when they last passed the checks). A sweep and its
+#: report scan the same runs several times; a run whose files have not changed is not opened again.
+_checked: dict[Path, tuple] = {}
+
+
+def _stats(directory: Path, names) -> tuple:
+    out = []
+    for name in (RUN_FILE, *names):
+        st = (directory / name).stat()
+        out.append((name, st.st_size, st.st_mtime_ns, st.st_ino))
+    return tuple(out)
+
+
+def check_finished(directory) -> dict:
+    """``run.json`` of a finished run (see the module docstring); ``ValueError`` saying what is missing."""
+    from ferl.experiments.config import RunConfig
+
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    (directory / RUN_FILE).unlink(missing_ok=True)
-    return directory
+    summary = read_run(directory)
+    where = directory / RUN_FILE
+    config = summary.get("config")
+    if not isinstance(config, dict):
+        raise ValueError(f"{where}: no configuration ('config' missing or not an object)")
+    try:
+        RunConfig(**config)
+    except TypeError as exc:
+        raise ValueError(f"{where}: configuration not understood ({exc})") from None
+    files = summary.get("files")
+    if files is None:
+        files = dict.fromkeys(LEGACY_REQUIRED)
+    elif not isinstance(files, dict):
+        raise ValueError(f"{where}: 'files' is not an object")
+    try:
+        if _checked.get(directory) == _stats(directory, files):
+            return summary
+    except OSError:
+        pass  # a file is missing: the checks below say which
+    for name, size in files.items():
+        _check_file(directory / name, size)
+    _checked[directory] = _stats(directory, files)
+    return summary
+
+
+def is_finished(directory) -> bool:
+    """Whether ``directory`` holds a finished run (:func:`check_finished` without the reason)."""
+    try:
+        check_finished(directory)
+    except ValueError:
+        return False
+    return True

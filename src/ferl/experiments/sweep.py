@@ -34,6 +34,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ferl.atomic import atomic_path, fsync_dir
 from ferl.experiments import results
 from ferl.experiments.backends import (
     BACKENDS,
@@ -77,6 +78,7 @@ RUNS_DIR = "runs"
 SUMMARY_FILE = "summary.parquet"
 FAILURES_FILE = "failures.log"
 TMP_PREFIX = ".tmp-"
+CHECKPOINT_PREFIX = ".checkpoint-"
 
 
 @dataclass
@@ -131,26 +133,35 @@ def clean_stale_tmp(runs_dir: Path):
 
 
 def finished_runs(out_dir) -> list[Path]:
-    """The finished run directories (those with ``run.json``) under ``<out_dir>/runs``, sorted."""
+    """The finished run directories under ``<out_dir>/runs``, sorted (finished: a valid ``run.json`` whose
+    files exist and open, :func:`ferl.experiments.results.check_finished`)."""
     runs_dir = Path(out_dir) / RUNS_DIR
     if not runs_dir.is_dir():
         return []
     return sorted(
-        p for p in runs_dir.iterdir() if not p.name.startswith(".") and (p / results.RUN_FILE).is_file()
+        p for p in runs_dir.iterdir() if not p.name.startswith(".") and p.is_dir() and results.is_finished(p)
     )
 
 
-def _fsync_dir(path):
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+def unfinished_runs(out_dir) -> list[tuple[Path, str]]:
+    """``(directory, reason)`` of every run directory with a ``run.json`` that does not make it finished."""
+    runs_dir = Path(out_dir) / RUNS_DIR
+    if not runs_dir.is_dir():
+        return []
+    out = []
+    for p in sorted(runs_dir.iterdir()):
+        if p.name.startswith(".") or not (p / results.RUN_FILE).is_file():
+            continue
+        try:
+            results.check_finished(p)
+        except ValueError as exc:
+            out.append((p, str(exc)))
+    return out
+
+
+def checkpoint_path(runs_dir: Path, config: RunConfig) -> Path:
+    """Where a sweep's worker keeps the checkpoint of an unfinished run (hidden from the run scan)."""
+    return Path(runs_dir) / f"{CHECKPOINT_PREFIX}{run_name(config)}.npz"
 
 
 def write_run(runs_dir: Path, config: RunConfig, payload: dict) -> Path:
@@ -165,14 +176,15 @@ def write_run(runs_dir: Path, config: RunConfig, payload: dict) -> Path:
     tmp.mkdir(parents=True)
     trajectories = payload.get("trajectories")
     save_run(tmp, config, payload["records"], payload["summary"], payload["approximator"], trajectories)
-    _fsync_dir(tmp)
-    if (final / results.RUN_FILE).is_file():  # another sweep finished the same run meanwhile
+    fsync_dir(tmp)
+    if results.is_finished(final):  # another sweep finished the same run meanwhile
         shutil.rmtree(tmp)
         return final
-    if final.exists():  # an unfinished directory (not written by a sweep): replace it
+    if final.exists():  # an unfinished directory (a crash, a corrupt file): replace it
         shutil.rmtree(final)
     os.rename(tmp, final)
-    _fsync_dir(runs_dir)
+    fsync_dir(runs_dir)
+    checkpoint_path(runs_dir, config).unlink(missing_ok=True)
     return final
 
 
@@ -239,9 +251,9 @@ def build_summary(out_dir) -> pa.Table:
     rows = []
     for directory in finished_runs(out_dir):
         try:
-            summary = results.read_run(directory)
+            summary = results.check_finished(directory)
             config = RunConfig(**summary["config"])
-        except (ValueError, TypeError, KeyError) as exc:  # e.g. a run.json of an incompatible ferl version
+        except (ValueError, TypeError, KeyError) as exc:  # changed since the scan, or another ferl version
             warnings.warn(f"{directory}: left out of the summary ({exc})", stacklevel=2)
             continue
         row = {"run_id": run_id(config), "run_dir": directory.name}
@@ -280,9 +292,9 @@ def write_summary(out_dir) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / SUMMARY_FILE
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    pq.write_table(build_summary(out_dir), tmp)
-    os.replace(tmp, path)
+    table = build_summary(out_dir)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
     return path
 
 
@@ -340,7 +352,7 @@ def run_sweep(
     runs_dir.mkdir(parents=True, exist_ok=True)
     clean_stale_tmp(runs_dir)
     unique = list({run_name(c): c for c in configs}.values())
-    todo = [c for c in unique if not (runs_dir / run_name(c) / results.RUN_FILE).is_file()]
+    todo = [c for c in unique if not results.is_finished(runs_dir / run_name(c))]
     skipped = len(unique) - len(todo)
     done = diverged = 0
     failures: list[RunFailure] = []
@@ -348,7 +360,7 @@ def run_sweep(
     if backend == "ray":
         stream = run_ray(todo, jobs, address)
     else:
-        stream = run_local(todo, jobs or default_jobs())
+        stream = run_local(todo, jobs or default_jobs(), [checkpoint_path(runs_dir, c) for c in todo])
     display = _progress(console, len(todo)) if progress and todo else None
     try:
         if display is not None:

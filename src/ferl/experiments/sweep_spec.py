@@ -52,6 +52,11 @@ TOP_LEVEL_KEYS = ("task", "methods", "runs", "seeds", "episodes", "description",
 #: Keys of ``[grid]``, in the order they are expanded (the order in the file does not matter).
 GRID_KEYS = ("tau0", "tauk", "alpha", "gamma", "lam", "hidden", "scale", "dtype", "bias_init_std")
 RUN_ID_LENGTH = 12
+#: A sweep of more runs than this needs a confirmation (``ferl sweep --yes``): the paper's largest study
+#: has 540 runs, so a bigger grid is more likely a typo than a plan.
+CONFIRM_ABOVE = 10_000
+#: No sweep may have more runs than this: its run list alone would take gigabytes.
+MAX_RUNS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -198,6 +203,8 @@ def read_sweep_spec(path) -> SweepSpec:
         raise ValueError(f"{path}: no such sweep file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path.name}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except OSError as exc:
         raise ValueError(f"{path}: cannot read ({exc.strerror})") from None
     return parse_sweep_spec(data, source=path.name)
@@ -241,6 +248,8 @@ def check_env(task, env_point, source="<sweep>"):
 
 def expand_spec(spec: SweepSpec, *, check_envs=True) -> list[RunConfig]:
     """Every run of the sweep as a resolved :class:`RunConfig`; ``ValueError`` naming the first bad key."""
+    if spec.n_runs > MAX_RUNS:
+        raise _err(spec.source, "grid", f"{spec.n_runs:,} runs, more than the limit of {MAX_RUNS:,}")
     env_points = list(_points(spec.env))
     if check_envs:
         for env_point in env_points:

@@ -18,13 +18,17 @@ from ferl.analysis.robot_outcome import failed_pairs
 from ferl.analysis.robot_trajectories import policy_success, trajectory_table
 from ferl.approximators.free_energy import FreeEnergyQ
 from ferl.approximators.neural_net import NeuralNetQ
+from ferl.atomic import atomic_path
 from ferl.compiled import package_stamp
 from ferl.engine import load_kernels
 from ferl.engine import run as run_engine
+from ferl.engine.checkpoint import check_compatible, load_checkpoint, restore_checkpoint, save_checkpoint
+from ferl.engine.runner import RECORD_KEYS
 from ferl.experiments import results
 from ferl.experiments.config import RunConfig, derive_seeds
 
 ENV_IDS = {"gridworld": "ferl/DigitFloor-v0", "robot": "ferl/VisualNavigation-v0"}
+ROBOT_RECORD_KEYS = ("goal", "collisions", "start_area")
 
 
 @dataclass
@@ -93,25 +97,97 @@ def summarize(config, records, extra):
     }
 
 
-def train(config: RunConfig, out_dir=None, *, on_progress=None, chunk=500):
+def check_out_dir(directory, *, overwrite=False, resume=False) -> None:
+    """Refuse, before anything runs, to replace a finished run (unless ``overwrite``) or to start an
+    unfinished run with a checkpoint afresh (unless ``resume`` or ``overwrite``).
+
+    Nothing in ``directory`` is touched here; a finished run there stays intact until the new run has
+    learned and its files are written (:func:`save_run`).
+    """
+    directory = Path(directory)
+    if directory.exists() and not directory.is_dir():
+        raise ValueError(f"{directory}: exists and is not a directory")
+    if overwrite:
+        return
+    if results.is_finished(directory):
+        raise FileExistsError(
+            f"{directory} holds a finished run; choose another directory, or overwrite it "
+            "(ferl train --overwrite, train(..., overwrite=True))"
+        )
+    checkpoint = directory / results.CHECKPOINT_FILE
+    if checkpoint.is_file() and not resume:
+        raise FileExistsError(
+            f"{directory} holds an unfinished run with a checkpoint; continue it (ferl train --resume, "
+            "train(..., resume=True)) or start it again (--overwrite)"
+        )
+
+
+def train(
+    config: RunConfig,
+    out_dir=None,
+    *,
+    on_progress=None,
+    chunk=500,
+    overwrite=False,
+    resume=False,
+    checkpoint=None,
+    checkpoint_every=30.0,
+):
     """Run one learning run; write its files into ``out_dir`` when given.
 
     ``on_progress(records)`` is called every ``chunk`` episodes with the records so far. A run that
     diverges stops there and is reported with ``diverged`` and ``diverged_episode`` in its summary.
+
+    A finished run in ``out_dir`` is never replaced unless ``overwrite``; every check of the configuration
+    and the environment happens before anything there changes. The state at an episode boundary is saved
+    to ``checkpoint`` (default ``out_dir/checkpoint.npz``) at most every ``checkpoint_every`` seconds of
+    learning; ``resume=True`` goes on from it, giving the episodes and parameters of an uninterrupted run
+    bit for bit (``CheckpointMismatch`` when it belongs to another configuration or other code).
     """
-    directory = results.start_run_dir(out_dir) if out_dir is not None else None
-    env, agent, env_seed = make_agent(config)
-    diverged_at = None
+    directory = Path(out_dir) if out_dir is not None else None
+    if directory is not None:
+        check_out_dir(directory, overwrite=overwrite, resume=resume)
+        checkpoint = directory / results.CHECKPOINT_FILE if checkpoint is None else checkpoint
+    checkpoint = Path(checkpoint) if checkpoint is not None else None
+    env, agent, env_seed = make_agent(config)  # every check of the config and the environment
+    stamp = {"config": config.to_dict(), "ferl_source_sha256": package_stamp()}
+    previous, earlier_wall = None, 0.0
+    if resume and checkpoint is not None and checkpoint.is_file():
+        previous = load_checkpoint(checkpoint)
+        check_compatible(previous, checkpoint, stamp)
+        earlier_wall = float(previous.meta.get("wall_seconds", 0.0))
     load_seconds = load_kernels(agent, env, seed=env_seed)  # kept out of the learning time
-    start = time.perf_counter()
+    if previous is not None:
+        restore_checkpoint(previous, agent, env, env_seed)
+    if directory is not None:
+        directory.mkdir(parents=True, exist_ok=True)
+    diverged_at = None
+    start = last_save = time.perf_counter()
+
+    def so_far(new):
+        return new if previous is None else _concat(previous.records, new)
+
+    def on_chunk(new):
+        nonlocal last_save
+        records_now = so_far(new)
+        now = time.perf_counter()
+        if checkpoint is not None and now - last_save >= checkpoint_every:
+            meta = dict(stamp, wall_seconds=earlier_wall + now - start)
+            save_checkpoint(checkpoint, agent, env, records_now, meta)
+            last_save = now
+        if on_progress is not None:
+            on_progress(records_now)
+
+    remaining = config.episodes - (previous.episodes_done if previous is not None else 0)
     try:
-        records = run_engine(agent, env, config.episodes, seed=env_seed, chunk=chunk, on_chunk=on_progress)
+        records = run_engine(
+            agent, env, remaining, seed=env_seed, chunk=chunk, on_chunk=on_chunk, resume=previous is not None
+        )
     except DivergedError as err:
-        records = getattr(err, "records", None) or {
-            k: np.zeros(0) for k in ("episode", "reward", "steps", "tau")
-        }
+        records = getattr(err, "records", None) or _empty_records(config.task)
         diverged_at = err.episode
-    wall = time.perf_counter() - start
+    records = so_far(records)
+    wall = earlier_wall + time.perf_counter() - start
     extra = {
         "wall_seconds": wall,
         "kernel_load_seconds": load_seconds,
@@ -119,6 +195,8 @@ def train(config: RunConfig, out_dir=None, *, on_progress=None, chunk=500):
         "diverged_episode": diverged_at,
         "data_source": getattr(env.unwrapped, "data_source", "simulation"),
     }
+    if previous is not None:
+        extra["resumed_at_episode"] = previous.episodes_done
     if config.task == "gridworld" and diverged_at is None:
         evaluation = evaluate_greedy(agent.approximator, env)
         extra["success"] = evaluation.success
@@ -141,19 +219,43 @@ def train(config: RunConfig, out_dir=None, *, on_progress=None, chunk=500):
     summary = summarize(config, records, extra)
     if directory is not None:
         save_run(directory, config, records, summary, agent.approximator, trajectories)
+    if checkpoint is not None:
+        checkpoint.unlink(missing_ok=True)
     return RunResult(records, summary, agent.approximator, env, trajectories)
 
 
+def _empty_records(task):
+    """The records of a run that diverged in its first episode: every column, no rows."""
+    keys = RECORD_KEYS + (ROBOT_RECORD_KEYS if task == "robot" else ())
+    return {k: np.zeros(0, dtype=np.float64 if k in ("reward", "tau") else np.int64) for k in keys}
+
+
+def _concat(first: dict, second: dict) -> dict:
+    """The records of two stretches of a run (the second may be empty, without the task's own columns)."""
+    return {k: np.concatenate([np.asarray(first[k]), np.asarray(second.get(k, first[k][:0]))]) for k in first}
+
+
 def save_run(directory: Path, config, records, summary, approximator, trajectories=None):
-    """Write the run's files, ``run.json`` last (its presence marks the run as complete)."""
+    """Write the run's files, ``run.json`` last (with the list of the files and their sizes, which is
+    what makes the run finished: :func:`ferl.experiments.results.check_finished`).
+
+    An earlier run's ``run.json`` in ``directory`` is removed first, so that no moment has the old
+    marker beside new files.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / results.RUN_FILE).unlink(missing_ok=True)
+    names = [results.EPISODES_FILE, results.PARAMS_FILE]
     results.write_episodes(directory / results.EPISODES_FILE, records)
     if trajectories is not None:
         results.write_episodes(directory / results.TRAJECTORIES_FILE, trajectories)
+        names.append(results.TRAJECTORIES_FILE)
     approximator.save(directory / results.PARAMS_FILE)
     if len(records["reward"]):
-        tmp = directory / f".{results.CURVE_FILE}.tmp.png"
-        plot_learning_curve(records, tmp, title=f"{config.method} on the {config.task}, seed {config.seed}")
-        tmp.replace(directory / results.CURVE_FILE)
+        title = f"{config.method} on the {config.task}, seed {config.seed}"
+        with atomic_path(directory / results.CURVE_FILE) as tmp:
+            plot_learning_curve(records, tmp, title=title)
+    summary = dict(summary, files=results.file_list(directory, names))
     results.write_json(directory / results.RUN_FILE, summary)
 
 
@@ -173,7 +275,7 @@ def load_run(directory):
     from ferl.approximators.base import load_approximator
 
     directory = Path(directory)
-    summary = results.read_run(directory)
+    summary = results.check_finished(directory)
     config = RunConfig(**summary["config"])
     records = results.read_episodes(directory / results.EPISODES_FILE)
     approximator = load_approximator(directory / results.PARAMS_FILE)

@@ -1,0 +1,73 @@
+"""The worker pool of local sweeps under signals and kills (issue 13, points 2-4).
+
+Each test starts a real ``ferl sweep`` with two worker processes in a session of its own
+(:mod:`signal_trials` beside this file) and checks what is left after a signal to it, a ``kill -9`` of the
+driver, or a ``kill -9`` of one worker.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+import signal_trials as st  # noqa: E402
+
+from ferl.experiments import results  # noqa: E402
+from ferl.experiments.sweep import finished_runs, read_sweep_spec  # noqa: E402
+from ferl.experiments.sweep_spec import expand_spec  # noqa: E402
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+
+SMALL_SWEEP = """
+task = "gridworld"
+methods = ["nnrl"]
+runs = 6
+episodes = 400
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["sigterm", "ctrl-c-to-group"])
+@pytest.mark.parametrize("delay", [0.0, 1.5])
+def test_a_signal_stops_the_sweep_at_once_and_cleanly(tmp_path, sig, delay):
+    problem, _ = st.trial(tmp_path, sig, delay)
+    assert problem is None, problem
+
+
+def test_workers_exit_when_the_driver_is_killed(tmp_path):
+    proc = st.start_sweep(tmp_path)
+    try:
+        workers = st.wait_for_workers(proc)
+        os.kill(proc.pid, signal.SIGKILL)  # as the out-of-memory killer or a scheduler would
+        proc.wait(timeout=5)
+        left = st.wait_gone(proc.pid, 5.0)
+        assert not left, f"left behind: {[st._cmdline(p) for p in left]} (workers were {workers})"
+    finally:
+        if st.session_processes(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
+    runs = tmp_path / "out" / "runs"
+    half_written = [p for p in runs.iterdir() if not p.name.startswith(".") and not results.is_finished(p)]
+    assert half_written == []
+
+
+def test_a_killed_worker_costs_only_its_run_which_is_redone(tmp_path):
+    proc = st.start_sweep(tmp_path, SMALL_SWEEP)
+    try:
+        workers = st.wait_for_workers(proc)
+        time.sleep(0.5)
+        os.kill(workers[0], signal.SIGKILL)
+        out, err = proc.communicate(timeout=240)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    text = " ".join((out + err).split())
+    assert proc.returncode == 0, text
+    assert "a worker process died" in text and "started again" in text
+    assert "failed" not in err.lower().replace("failed 0", "")
+    configs = expand_spec(read_sweep_spec(tmp_path / "sweep.toml"))
+    assert len(finished_runs(tmp_path / "out")) == len(configs) == 6
