@@ -17,8 +17,6 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
-import pyarrow.parquet as pq
-
 from ferl.analysis import figure4, figure5, figure6, figure7, figure8, figure9
 from ferl.analysis import paper_values as pv
 from ferl.analysis.report_parts import n_goals, section
@@ -66,8 +64,7 @@ class Run:
 
     def column(self, name):
         """One per-episode column (``reward``, ``steps``, ...) as a NumPy array."""
-        table = pq.read_table(self.path / results.EPISODES_FILE, columns=[name])
-        return table.column(name).to_numpy()
+        return results.read_episodes(self.path / results.EPISODES_FILE, columns=[name])[name]
 
     @property
     def n_episodes(self):

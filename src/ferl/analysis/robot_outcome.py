@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ferl.envs.robot_world import CORNERS, START_AREAS
+from ferl.experiments.results import episode_column
 
 
 def final_window(n_episodes, fraction=0.1, minimum=100):
@@ -19,18 +20,21 @@ def final_window(n_episodes, fraction=0.1, minimum=100):
 
 
 def failed_pairs(records, *, fraction=0.1, minimum=100):
-    """The (starting area, goal) pairs, as names like ``"S->NE"``, that the run failed to learn."""
+    """The (starting area, goal) pairs, as names like ``"S->NE"``, that the run failed to learn.
+
+    ``records``: per-episode ``reward``, ``start_area`` and ``goal``, the last two as names (a run's
+    ``episodes.parquet``) or as the engine's integer codes (``ferl.engine.run``, older files)."""
     n = len(records["reward"])
     if n == 0:
         return []
     last = slice(n - final_window(n, fraction, minimum), n)
     reached = np.asarray(records["reward"])[last] > 0
-    start = np.asarray(records["start_area"])[last]
-    goal = np.asarray(records["goal"])[last]
+    start = episode_column("start_area", np.asarray(records["start_area"])[last])  # names, or codes
+    goal = episode_column("goal", np.asarray(records["goal"])[last])
     failed = []
-    for s in range(len(START_AREAS)):
-        for g in range(len(CORNERS)):
+    for s in START_AREAS:
+        for g in CORNERS:
             mask = (start == s) & (goal == g)
             if mask.any() and reached[mask].mean() < 0.5:
-                failed.append(f"{START_AREAS[s]}->{CORNERS[g]}")
+                failed.append(f"{s}->{g}")
     return failed

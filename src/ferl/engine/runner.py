@@ -13,6 +13,13 @@ from ferl.envs.digit_floor import DigitFloorEnv
 from ferl.envs.visual_navigation import VisualNavigationEnv
 
 RECORD_KEYS = ("episode", "reward", "steps", "tau")
+#: The dtype of each of :data:`RECORD_KEYS`: episode and step counts are integers.
+RECORD_DTYPES = {"episode": np.int64, "reward": np.float64, "steps": np.int64, "tau": np.float64}
+
+
+def empty_records():
+    """The records of no episode: an empty array of its dtype for each of :data:`RECORD_KEYS`."""
+    return {key: np.zeros(0, dtype=RECORD_DTYPES[key]) for key in RECORD_KEYS}
 
 
 def _max_steps(env, default):
@@ -96,7 +103,10 @@ def load_kernels(agent: SarsaLambda, env, *, seed=None):
 
 def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=None):
     """Learn for ``n_episodes`` episodes; returns per-episode arrays (``episode``, ``reward``, ``steps``,
-    ``tau``, and for the robot task ``goal``, ``start_area`` and ``collisions``).
+    ``tau``, and for the robot task ``goal``, ``start_area`` and ``collisions``). Counts are int64; the
+    robot's ``goal`` and ``start_area`` are integer codes, indices into ``ferl.envs.robot_world.CORNERS``
+    and ``START_AREAS`` (``ferl.experiments.results.episode_column`` turns them into the names that
+    ``episodes.parquet`` holds).
 
     ``seed`` seeds the environment's first reset (as ``SarsaLambda.learn`` does). ``on_chunk(records)`` is
     called after every ``chunk`` episodes with the arrays so far, for progress displays. Raises
@@ -111,7 +121,7 @@ def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=
         return {k: np.array([r[k] for r in out]) for k in RECORD_KEYS}
 
     max_steps = _max_steps(env, default_steps)
-    parts: dict[str, list] = {key: [np.zeros(0)] for key in RECORD_KEYS}
+    parts: dict[str, list] = {key: [empty] for key, empty in empty_records().items()}
 
     def records():
         return {k: np.concatenate(v) for k, v in parts.items()}

@@ -21,6 +21,7 @@ from ferl.approximators.neural_net import NeuralNetQ
 from ferl.compiled import package_stamp
 from ferl.engine import load_kernels
 from ferl.engine import run as run_engine
+from ferl.engine.runner import empty_records
 from ferl.experiments import results
 from ferl.experiments.config import RunConfig, derive_seeds
 
@@ -107,10 +108,9 @@ def train(config: RunConfig, out_dir=None, *, on_progress=None, chunk=500):
     try:
         records = run_engine(agent, env, config.episodes, seed=env_seed, chunk=chunk, on_chunk=on_progress)
     except DivergedError as err:
-        records = getattr(err, "records", None) or {
-            k: np.zeros(0) for k in ("episode", "reward", "steps", "tau")
-        }
+        records = getattr(err, "records", None) or empty_records()
         diverged_at = err.episode
+    records = results.episode_table(records)  # as episodes.parquet holds them (robot goals by name)
     wall = time.perf_counter() - start
     extra = {
         "wall_seconds": wall,
