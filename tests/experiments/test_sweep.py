@@ -62,12 +62,14 @@ def tiny_configs(episodes=20, methods=("scaled-ferl", "ferl"), seeds=(0, 1), tau
 
 
 def run_files(out):
-    """Every finished run of a sweep directory: run.json (minus the timings), episodes, parameters."""
+    """Every finished run of a sweep directory: run.json (minus the timings and the time and command line
+    of its provenance), episodes, parameters."""
     runs = {}
     for directory in finished_runs(out):
         summary = json.loads((directory / results.RUN_FILE).read_text())
         summary.pop("wall_seconds")
         summary.pop("kernel_load_seconds")
+        del summary["provenance"]["utc"], summary["provenance"]["command"]
         with np.load(directory / results.PARAMS_FILE) as params:
             arrays = {k: params[k] for k in params.files}
         runs[directory.name] = (summary, results.read_episodes(directory / results.EPISODES_FILE), arrays)

@@ -1,7 +1,14 @@
 """One learning run end to end: output files, determinism, interruption, and the learning criterion."""
 
 import json
+import os
+import platform
+import shlex
+import sys
+from datetime import UTC, datetime, timedelta
 
+import gymnasium as gym
+import numba
 import numpy as np
 import pytest
 
@@ -9,6 +16,7 @@ from ferl.approximators.base import load_approximator
 from ferl.compiled import package_stamp
 from ferl.experiments import results
 from ferl.experiments.config import resolve_config
+from ferl.experiments.provenance import cpu_name
 from ferl.experiments.train import train
 
 
@@ -60,6 +68,21 @@ def test_run_json_records_everything(small_run):
     assert 0.0 <= summary["greedy_optimal_fraction"] <= 1.0
     assert summary["total_steps"] == int(result.records["steps"].sum())
     assert summary["data_source"] == "first 1000 MNIST training images, shipped with ferl"
+
+
+def test_run_json_records_when_where_and_with_what(small_run):
+    out, _ = small_run
+    made = json.loads((out / "run.json").read_text())["provenance"]
+    when = datetime.fromisoformat(made["utc"])
+    assert when.utcoffset() == timedelta(0) and abs(datetime.now(UTC) - when) < timedelta(minutes=30)
+    assert made["command"] == shlex.join(sys.argv)
+    assert made["python"] == platform.python_version()
+    assert (made["numpy"], made["numba"], made["gymnasium"]) == (
+        np.__version__,
+        numba.__version__,
+        gym.__version__,
+    )
+    assert made["cpu"] == cpu_name() and made["cpu"] and made["cpu_count"] == os.cpu_count()
 
 
 def test_saved_parameters_load_back(small_run):

@@ -15,7 +15,7 @@ records, summary and learned model to this driver. The driver writes the run int
 place, so a run directory exists only complete. Running the same sweep again skips the finished runs
 and redoes the rest (temporary directories of dead processes are deleted), so a sweep killed at any
 moment and started again ends with exactly the files of an uninterrupted one (the timings ``wall_seconds``
-and ``kernel_load_seconds`` aside).
+and ``kernel_load_seconds`` and the time and command line of ``provenance`` aside).
 
 A run that diverges is a result (``diverged`` in its summary). A run that raises is reported by name,
 its traceback goes to ``failures.log``, the sweep goes on, and :class:`SweepOutcome` counts it as failed.

@@ -24,6 +24,7 @@ from ferl.engine import run as run_engine
 from ferl.engine.runner import empty_records
 from ferl.experiments import results
 from ferl.experiments.config import RunConfig, derive_seeds
+from ferl.experiments.provenance import provenance
 
 ENV_IDS = {"gridworld": "ferl/DigitFloor-v0", "robot": "ferl/VisualNavigation-v0"}
 
@@ -90,6 +91,7 @@ def summarize(config, records, extra):
         "final_mean_steps": float(steps[last].mean()) if steps.size else math.nan,
         "ferl_version": ferl.__version__,
         "ferl_source_sha256": package_stamp(),
+        "provenance": provenance(),
         **extra,
     }
 
