@@ -104,7 +104,7 @@ def test_reproduce_help_gives_the_presets_episode_counts(study):
     assert full > quick > 0
     result = runner.invoke(app, ["reproduce", study, "--help"], env={"COLUMNS": "200"})
     assert result.exit_code == 0, result.output
-    assert f"default {full}" in result.output and f"quick: {quick}" in result.output
+    assert f"[default: ({full}; quick: {quick})]" in result.output
 
 
 def test_library_warnings_are_one_line(tmp_path):

@@ -23,6 +23,9 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from ferl.analysis.paper_values import METHOD_LABELS
+from ferl.experiments.config import DEFAULT_TAU0, GAMMA, GRIDWORLD_DEFAULT_TAUK, HIDDEN, LAMBDA, ROBOT_TAUK
+
 app = typer.Typer(
     help="Scaled free-energy based reinforcement learning (Elfwing, Uchibe & Doya 2013).",
     no_args_is_help=True,
@@ -109,21 +112,52 @@ def fail(message: str):
     raise typer.Exit(code=2)
 
 
+# Help texts: every option shows its default as "[default: X]" (typer's own line, which rich markup cannot
+# eat); a default that the paper's settings decide, or that depends on other options, is shown in words as
+# show_default (typer writes it in parentheses). No square brackets in help texts: rich reads them as markup.
 MethodOpt = Annotated[Method, typer.Option("--method", "-m", help="Learning method.")]
-Tau0Opt = Annotated[float | None, typer.Option(help="Initial softmax temperature tau0 (eq. 14).")]
-TaukOpt = Annotated[float | None, typer.Option(help="Temperature discount rate tauk (eq. 14).")]
+Tau0Opt = Annotated[
+    float | None,
+    typer.Option(help="Initial softmax temperature tau0 (eq. 14).", show_default=f"{DEFAULT_TAU0:g}"),
+]
 SeedOpt = Annotated[int, typer.Option(help="Run seed (environment, initialisation and policy streams).")]
-OutOpt = Annotated[Path | None, typer.Option("--out", "-o", help="Directory for the run's files.")]
-AlphaOpt = Annotated[float | None, typer.Option(help="Learning rate [Table 1: 0.01*Z or 0.001].")]
-GammaOpt = Annotated[float | None, typer.Option(help="Discount factor [Table 1].")]
-LamOpt = Annotated[float | None, typer.Option(help="Trace-decay rate lambda [0.8].")]
-HiddenOpt = Annotated[int | None, typer.Option(help="Hidden nodes K [20].")]
+OutOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--out", "-o", help="Directory for the run's files.", show_default="runs/TASK-METHOD-seedSEED"
+    ),
+]
+AlphaOpt = Annotated[
+    float | None,
+    typer.Option(
+        help="Learning rate alpha.", show_default="Table 1: 0.01*Z scaled FERL, 0.001 FERL and NNRL"
+    ),
+]
+LamOpt = Annotated[float | None, typer.Option(help="Trace-decay rate lambda.", show_default=f"{LAMBDA:g}")]
+HiddenOpt = Annotated[int | None, typer.Option(help="Hidden nodes K.", show_default=str(HIDDEN))]
 ScaleOpt = Annotated[
-    str | None, typer.Option(help="Scale Z of Q = -F/Z: a number or 'sqrt_inputs' [sqrt(N_s) / 1].")
+    str | None,
+    typer.Option(
+        help="Scale Z of Q = -F/Z: a number or 'sqrt_inputs'.",
+        show_default="sqrt_inputs scaled FERL, 1 FERL, none NNRL",
+    ),
 ]
 DtypeOpt = Annotated[Dtype, typer.Option(help="Floating-point type of the weights.")]
-BiasOpt = Annotated[float, typer.Option(help="Std of the initial RBM biases (paper silent; 0).")]
+BiasOpt = Annotated[float, typer.Option(help="Std of the initial RBM biases (the paper is silent).")]
 ProgressOpt = Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")]
+
+
+def _tauk_opt(default):
+    return typer.Option(help="Temperature discount rate tauk (eq. 14).", show_default=default)
+
+
+def _per_method(values):
+    """'0.01 scaled FERL, 0.002 FERL, 0.002 NNRL' from a dict by method name."""
+    return ", ".join(f"{v:g} {METHOD_LABELS[m]}" for m, v in values.items())
+
+
+def _gamma_opt(task):
+    return typer.Option(help="Discount factor gamma.", show_default=f"Table 1: {GAMMA[task]:g}")
 
 
 def _scale_value(scale):
@@ -215,23 +249,23 @@ def _print_summary(summary, out):
 def train_gridworld(
     method: MethodOpt = Method.scaled_ferl,
     tau0: Tau0Opt = None,
-    tauk: TaukOpt = None,
+    tauk: Annotated[float | None, _tauk_opt(f"{GRIDWORLD_DEFAULT_TAUK:g}")] = None,
     episodes: Annotated[int, typer.Option(help="Learning episodes.")] = 10_000,
     seed: SeedOpt = 0,
     out: OutOpt = None,
     alpha: AlphaOpt = None,
-    gamma: GammaOpt = None,
+    gamma: Annotated[float | None, _gamma_opt("gridworld")] = None,
     lam: LamOpt = None,
     hidden: HiddenOpt = None,
     scale: ScaleOpt = None,
     dtype: DtypeOpt = Dtype.float64,
     bias_init_std: BiasOpt = 0.0,
-    images_per_state: Annotated[int, typer.Option(help="Images per digit (paper: 20).")] = 20,
+    images_per_state: Annotated[int, typer.Option(help="Images per digit, as in the paper.")] = 20,
     mnist: Annotated[
         Path | None,
         typer.Option(
-            help="MNIST IDX directory/file or mnist.npz (default: $FERL_MNIST, else the first 1000 MNIST "
-            "training images shipped with ferl)."
+            help="MNIST IDX directory/file or mnist.npz.",
+            show_default="$FERL_MNIST, else the first 1000 MNIST training images shipped with ferl",
         ),
     ] = None,
     progress: ProgressOpt = True,
@@ -266,12 +300,12 @@ def train_robot(
     goals: Annotated[int, typer.Option("--goals", "-g", help="Number of goal corners G (1-4).")] = 1,
     method: MethodOpt = Method.scaled_ferl,
     tau0: Tau0Opt = None,
-    tauk: TaukOpt = None,
+    tauk: Annotated[float | None, _tauk_opt(_per_method(ROBOT_TAUK))] = None,
     episodes: Annotated[int, typer.Option(help="Learning episodes.")] = 2_000,
     seed: SeedOpt = 0,
     out: OutOpt = None,
     alpha: AlphaOpt = None,
-    gamma: GammaOpt = None,
+    gamma: Annotated[float | None, _gamma_opt("robot")] = None,
     lam: LamOpt = None,
     hidden: HiddenOpt = None,
     scale: ScaleOpt = None,
@@ -303,10 +337,12 @@ def bench(
         BenchTask, typer.Option(help="Which task to time ('all': digit floor, robot 1 and 4 goals).")
     ] = (BenchTask.all),
     episodes: Annotated[
-        int | None, typer.Option(min=1, help="Episodes per method [digit floor 3000, robot 20].")
+        int | None,
+        typer.Option(min=1, help="Episodes per method.", show_default="3000 digit floor, 20 robot"),
     ] = None,
     goals: Annotated[
-        list[int] | None, typer.Option("--goals", "-g", help="Robot goal counts [1 and 4].")
+        list[int] | None,
+        typer.Option("--goals", "-g", help="Robot goal counts (repeat the option).", show_default="1 and 4"),
     ] = None,
     dtype: DtypeOpt = Dtype.float64,
     seed: SeedOpt = 0,
@@ -367,7 +403,9 @@ class Backend(enum.StrEnum):
 
 JobsOpt = Annotated[
     int | None,
-    typer.Option("--jobs", "-j", min=1, help="Parallel runs (default: all cores); 1 runs in this process."),
+    typer.Option(
+        "--jobs", "-j", min=1, help="Parallel runs; 1 runs in this process.", show_default="all cores"
+    ),
 ]
 BackendOpt = Annotated[
     Backend,
@@ -376,10 +414,12 @@ BackendOpt = Annotated[
     ),
 ]
 AddressOpt = Annotated[
-    str | None, typer.Option(help="Ray cluster address ('auto', 'ray://host:10001'); default a local Ray.")
+    str | None,
+    typer.Option(help="Ray cluster address ('auto', 'ray://host:10001').", show_default="a local Ray"),
 ]
 SweepOutOpt = Annotated[
-    Path | None, typer.Option("--out", "-o", help="Sweep directory (default: results/NAME).")
+    Path | None,
+    typer.Option("--out", "-o", help="Sweep directory.", show_default="results/NAME of the sweep or preset"),
 ]
 
 
@@ -550,30 +590,39 @@ def _reproduce(preset, quick, runs, episodes, methods, out, jobs, backend, addre
         raise typer.Exit(code=1)
 
 
-RunsOpt = Annotated[
-    int | None, typer.Option(min=1, help="Runs (seeds 0..N-1) per setting (default: the preset's).")
-]
 MethodsOpt = Annotated[
-    str | None, typer.Option(help="Comma list of methods, e.g. scaled-ferl,ferl (default: all three).")
+    str | None,
+    typer.Option(help="Comma list of methods, e.g. scaled-ferl,ferl.", show_default="all three"),
 ]
 QuickOpt = Annotated[bool, typer.Option("--quick", help="The reduced preset (<name>-quick.toml): minutes.")]
 
 
-def _episodes_help(preset, note=""):
-    """The help of ``reproduce PRESET --episodes``, with the defaults read from the shipped presets."""
+def _preset_default(preset, what):
+    """``"50000; quick: 6000"``: the number of runs or episodes of a shipped preset and of its quick form."""
     from ferl.experiments.sweep_spec import preset_path, read_sweep_spec
 
-    full, quick = (read_sweep_spec(preset_path(name)).episodes for name in (preset, f"{preset}-quick"))
-    return f"Learning episodes per run (default {full}{note}; quick: {quick})."
+    specs = [read_sweep_spec(preset_path(name)) for name in (preset, f"{preset}-quick")]
+    full, quick = (spec.episodes if what == "episodes" else len(spec.seeds) for spec in specs)
+    return f"{full}; quick: {quick}"
+
+
+def _runs_opt(preset):
+    return typer.Option(
+        min=1, help="Runs (seeds 0..N-1) per setting.", show_default=_preset_default(preset, "runs")
+    )
 
 
 @reproduce_app.command("gridworld")
 def reproduce_gridworld(
     quick: QuickOpt = False,
-    runs: RunsOpt = None,
+    runs: Annotated[int | None, _runs_opt("gridworld")] = None,
     episodes: Annotated[
         int | None,
-        typer.Option(min=1, help=_episodes_help("gridworld", ": the paper ran past 25,000")),
+        typer.Option(
+            min=1,
+            help="Learning episodes per run (the paper ran past 25,000).",
+            show_default=_preset_default("gridworld", "episodes"),
+        ),
     ] = None,
     methods: MethodsOpt = None,
     out: SweepOutOpt = None,
@@ -589,10 +638,14 @@ def reproduce_gridworld(
 @reproduce_app.command("robot")
 def reproduce_robot(
     quick: QuickOpt = False,
-    runs: RunsOpt = None,
+    runs: Annotated[int | None, _runs_opt("robot")] = None,
     episodes: Annotated[
         int | None,
-        typer.Option(min=1, help=_episodes_help("robot", ": the paper does not say; see robot.toml")),
+        typer.Option(
+            min=1,
+            help="Learning episodes per run (the paper does not say; see robot.toml).",
+            show_default=_preset_default("robot", "episodes"),
+        ),
     ] = None,
     methods: MethodsOpt = None,
     out: SweepOutOpt = None,
@@ -657,13 +710,26 @@ def _record_from(env, policy, path, options, seed, max_steps):
 def animate(
     run_dir: Annotated[Path, typer.Argument(help="A robot run directory (with run.json).")],
     case: Annotated[
-        str | None, typer.Option(help="A start->goal case, e.g. S->NE or N->SW (Figure 8's cases).")
+        str | None,
+        typer.Option(
+            help="A start->goal case, e.g. 'S->NE' or 'N->SW' (Figure 8's cases), in quotes: the shell "
+            "reads an unquoted > as a redirection.",
+            show_default="--start and --goal",
+        ),
     ] = None,
     start: Annotated[
-        str | None, typer.Option(help="Starting area S, N, E or W: its centre, facing the outer wall.")
+        str | None,
+        typer.Option(
+            help="Starting area S, N, E or W: its centre, facing the outer wall.",
+            show_default="random, as in learning",
+        ),
     ] = None,
     goal: Annotated[
-        str | None, typer.Option(help="Goal corner SW, SE, NE or NW (in the run's goal set).")
+        str | None,
+        typer.Option(
+            help="Goal corner SW, SE, NE or NW (in the run's goal set).",
+            show_default="random, as in learning",
+        ),
     ] = None,
     out: Annotated[
         Path, typer.Option("--out", "-o", help="Animation file (.gif, or .mp4 with imageio).")
