@@ -156,3 +156,34 @@ def test_version_names_the_source_hash_that_runs_record():
     result = invoke("--version")
     assert result.exit_code == 0, result.output
     assert result.output.strip() == f"ferl {__version__} (source sha256 {package_stamp()[:12]})"
+
+
+def test_train_says_when_it_compiles_the_loop_and_only_then(tmp_path, monkeypatch):
+    """The message comes when Numba compiles while the learning loop is loaded (a compile forced here by a
+    function new to Numba), and not when the loop is loaded already."""
+    from numba import njit  # noqa: PLC0415
+
+    from ferl.cli import COMPILING  # noqa: PLC0415
+    from ferl.engine import runner  # noqa: PLC0415
+
+    args = ["train", "gridworld", "--episodes", "5", "--no-progress", "--out"]
+    assert invoke(*args, str(tmp_path / "a")).exit_code == 0
+    warm = invoke(*args, str(tmp_path / "b"))
+    assert warm.exit_code == 0 and COMPILING not in warm.output
+    real = runner._compiled_loop
+
+    def loop_with_a_fresh_compile(env):
+        chunk, steps = real(env)
+
+        def compiling_chunk(*chunk_args):
+            njit(lambda x: x + 1)(1)  # a new function: Numba compiles it
+            return chunk(*chunk_args)
+
+        return compiling_chunk, steps
+
+    monkeypatch.setattr(runner, "_compiled_loop", loop_with_a_fresh_compile)
+    cold = invoke(*args, str(tmp_path / "c"))
+    assert cold.exit_code == 0, cold.output
+    assert cold.output.count(COMPILING) == 1 and cold.output.index(COMPILING) < cold.output.index(
+        "run summary"
+    )

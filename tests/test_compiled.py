@@ -117,3 +117,33 @@ def test_editing_a_called_kernel_in_another_file_recompiles_its_caller(tmp_path)
     callee.write_text(callee.read_text().replace("return 1", "return 2"))
     assert run() == {"value": 12, "hits": 0}  # the callee's file changed: the caller compiled again
     assert run() == {"value": 12, "hits": 1}
+
+
+ON_COMPILE = """
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from ferl.compiled import on_compile
+import probe_cached
+calls = []
+with on_compile(lambda: calls.append("compiling")):
+    probe_cached.twice(2.0)
+    probe_cached.twice(3.0)  # compiled (or loaded) already: no second call
+print(json.dumps(calls))
+"""
+
+
+def test_on_compile_is_called_once_on_a_compile_and_not_on_a_cache_load(tmp_path):
+    (tmp_path / "probe_cached.py").write_text(
+        "from ferl.compiled import jit\n\n\n@jit\ndef twice(x):\n    return 2.0 * x\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "NUMBA_DISABLE_JIT")}
+
+    def run():
+        out = subprocess.run(
+            [sys.executable, "-c", ON_COMPILE, str(tmp_path)], capture_output=True, text=True, env=env
+        )
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    assert run() == ["compiling"]  # not in the cache yet: compiled
+    assert run() == []  # loaded from the cache

@@ -169,6 +169,13 @@ def _scale_value(scale):
         fail(f"--scale must be a positive number or 'sqrt_inputs', got {scale!r}")
 
 
+COMPILING = "compiling the learning loop (once, ~20 s)..."
+
+
+def _say_compiling():
+    console.print(COMPILING, highlight=False)
+
+
 def _run_and_report(config, out, progress):
     from ferl.data.mnist import MnistError
     from ferl.experiments.train import train
@@ -203,7 +210,7 @@ def _run_and_report(config, out, progress):
 
         try:
             with stop_on_sigterm():
-                result = train(config, out, on_progress=on_progress)
+                result = train(config, out, on_progress=on_progress, on_compile=_say_compiling)
         except KeyboardInterrupt as exc:
             exit_interrupted(exc, f"the run into {out} did not finish (no run.json); run the command again")
         except (ValueError, MnistError, OSError) as exc:

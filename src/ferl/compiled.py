@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import functools
 import hashlib
+from contextlib import contextmanager
 from pathlib import Path
 
 from numba import njit
-from numba.core import caching
+from numba.core import caching, event
 from numba.core.dispatcher import Dispatcher
 from numba.extending import overload
 
@@ -113,6 +114,30 @@ def kernel(fn=None, *, inline="never"):
     the caller. Use as ``@kernel`` or ``@kernel(inline="always")``.
     """
     return jit(fn, inline=inline, _nrt=False)
+
+
+class _FirstCompile(event.Listener):
+    """Calls ``callback()`` when the first compilation of the block starts; nothing after it."""
+
+    def __init__(self, callback):
+        self.callback = callback
+
+    def on_start(self, _event):
+        callback, self.callback = self.callback, None
+        if callback is not None:
+            callback()
+
+    def on_end(self, _event):
+        pass
+
+
+@contextmanager
+def on_compile(callback):
+    """Within the block, call ``callback()`` once, when Numba starts to compile a function: only on a
+    cache miss (Numba announces a compilation after it has looked in its cache), so a load from the cache
+    calls nothing. For telling a user that the next seconds are the compiler's."""
+    with event.install_listener("numba:compile", _FirstCompile(callback)):
+        yield
 
 
 def in_dtype_of(array, x):

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from ferl import compiled
 from ferl.agents.sarsa import DivergedError, SarsaLambda, check_env, kernel_params
 from ferl.engine.digit_floor import run_digit_floor
 from ferl.engine.visual_navigation import run_visual_navigation
@@ -82,9 +83,10 @@ def _compiled_loop(env):
     return None, None
 
 
-def load_kernels(agent: SarsaLambda, env, *, seed=None):
+def load_kernels(agent: SarsaLambda, env, *, seed=None, on_compile=None):
     """Compile the compiled episode loop for this learner and environment, or load it from Numba's cache,
     without running an episode; returns the seconds it took (0 for environments without one).
+    ``on_compile()`` is called when it starts compiling (not when the loop is in Numba's cache).
 
     The first ``run`` in a process does this anyway; calling it first keeps that time (about a second from
     the cache, tens of seconds cold) out of a timing of the learning. The loop is called for zero episodes,
@@ -95,9 +97,10 @@ def load_kernels(agent: SarsaLambda, env, *, seed=None):
     if run_chunk is None:
         return 0.0
     check_env(agent.approximator, env)
-    env.reset(seed=seed)
-    start = time.perf_counter()
-    run_chunk(agent, env, agent.episodes_done, 0, False, _max_steps(env, default_steps))
+    with compiled.on_compile(on_compile or (lambda: None)):
+        env.reset(seed=seed)
+        start = time.perf_counter()
+        run_chunk(agent, env, agent.episodes_done, 0, False, _max_steps(env, default_steps))
     return time.perf_counter() - start
 
 

@@ -96,16 +96,17 @@ def summarize(config, records, extra):
     }
 
 
-def train(config: RunConfig, out_dir=None, *, on_progress=None, chunk=500):
+def train(config: RunConfig, out_dir=None, *, on_progress=None, chunk=500, on_compile=None):
     """Run one learning run; write its files into ``out_dir`` when given.
 
-    ``on_progress(records)`` is called every ``chunk`` episodes with the records so far. A run that
+    ``on_progress(records)`` is called every ``chunk`` episodes with the records so far; ``on_compile()``
+    when the learning loop is compiled before the first episode (it was not in Numba's cache). A run that
     diverges stops there and is reported with ``diverged`` and ``diverged_episode`` in its summary.
     """
     directory = results.start_run_dir(out_dir) if out_dir is not None else None
     env, agent, env_seed = make_agent(config)
     diverged_at = None
-    load_seconds = load_kernels(agent, env, seed=env_seed)  # kept out of the learning time
+    load_seconds = load_kernels(agent, env, seed=env_seed, on_compile=on_compile)  # not in the learning time
     start = time.perf_counter()
     try:
         records = run_engine(agent, env, config.episodes, seed=env_seed, chunk=chunk, on_chunk=on_progress)
