@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import html
 import json
 import math
 import re
@@ -253,13 +254,66 @@ def test_empty_or_unfinished_dir_raises(tmp_path):
         write_report(tmp_path)
 
 
-def test_robot_only_report_skips_digit_floor_figures(tmp_path):
+def test_robot_only_report_leaves_out_the_digit_floor_sections(tmp_path):
     write_robot_sweep(tmp_path)
     files = write_report(tmp_path)
     assert "figure7" in files and "figure4" not in files and "figure5" not in files
-    md = files["markdown"].read_text()
-    assert "Skipped: no gridworld runs: Figure 4 not drawn" in md
-    assert "Skipped:" in files["html"].read_text()
+    md, page = files["markdown"].read_text(), files["html"].read_text()
+    assert "no gridworld runs" not in md + page
+    assert section_titles(md) == section_titles(page)
+    assert [t for t in section_titles(md) if t.startswith(("Figure", "Success"))] == [
+        "Figure 7: robot navigation, steps to goal",
+        "Figure 8: learned robot trajectories",
+        "Figure 9: hidden activations along the paths",
+    ]
+    assert "Only the robot navigation (Figures 7-9) sections" in md
+
+
+def test_gridworld_only_report_leaves_out_the_robot_sections(tmp_path):
+    config = resolve_config("gridworld", "scaled-ferl", episodes=20, seed=0)
+    train(config, tmp_path / "runs" / "grid")
+    files = write_report(tmp_path)
+    md, page = files["markdown"].read_text(), files["html"].read_text()
+    assert "no robot runs" not in md + page
+    assert section_titles(md) == section_titles(page)
+    assert [t.split(":")[0] for t in section_titles(md) if t.startswith(("Figure", "Success"))] == [
+        "Figure 4",
+        "Success rates (section 3.1)",
+        "Figure 5",
+        "Figure 6",
+    ]
+    assert "Only the digit floor (Figures 4-6) sections" in md
+
+
+def section_titles(text):
+    """The section titles of report.md (``## ...``) or report.html (``<h2>...</h2>``)."""
+    return re.findall(r"^## (.+)$", text, re.M) or [
+        html.unescape(t) for t in re.findall(r"<h2>(.+?)</h2>", text)
+    ]
+
+
+@pytest.mark.parametrize("goals", [(1,), (1, 2), (1, 2, 4), (1, 2, 3, 4)])
+def test_figure7_lays_out_one_labelled_panel_per_goal_setting(tmp_path, goals):
+    """robot-quick has two goal settings: no empty panels, and every panel's x axis labelled."""
+    for g in goals:
+        for method in ("scaled-ferl", "ferl"):
+            write_robot_run(tmp_path / "runs" / f"robot-{method}-{g}", method, g, 0)
+    runs, _ = load_runs(tmp_path)
+    groups = report_parts.group(runs, lambda r: (r.method, report_parts.n_goals(r)))
+    finals = {k: [rf.final_steps(r) for r in v] for k, v in groups.items()}
+    fig = rf.draw_figure7(groups, finals)
+    fig.canvas.draw()
+    panels = [ax for ax in fig.get_axes() if ax.get_title().endswith(("goal", "goals"))]
+    assert sorted(ax.get_title() for ax in panels) == sorted(rf._goals_label(g) for g in goals)
+    assert all(ax.get_visible() for ax in fig.get_axes())
+    assert len(fig.get_axes()) == len(goals) + 1  # the panels and the bar chart, nothing hidden
+    for ax in panels:
+        assert ax.get_xlabel() == "episode"
+        assert [t.get_text() for t in ax.get_xticklabels() if t.get_visible() and t.get_text()], (
+            ax.get_title()
+        )
+    rows, columns = rf.panel_grid(len(goals))
+    assert rows * columns == len(goals)
 
 
 def test_differences_section(sweep):

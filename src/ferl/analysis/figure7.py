@@ -90,6 +90,7 @@ def _curves(ax, groups, g, methods, block):
             np.nanmean(mat, axis=0),
             color=color,
             lw=1.6,
+            marker="o" if mat.shape[1] < 3 else None,  # a curve of one or two blocks is a point or two
             label=f"{pv.METHOD_LABELS.get(m, m)} (n={mat.shape[0]})",
         )
         low, high = np.nanpercentile(mat, [25, 75], axis=0)
@@ -104,20 +105,38 @@ def _curves(ax, groups, g, methods, block):
     ax.legend(loc="upper right", framealpha=0.85)
 
 
+def panel_grid(n):
+    """``(rows, columns)`` of the learning-curve panels for ``n`` goal settings: one panel per setting with
+    data and no empty cell (1: 1 x 1, 2: 1 x 2, 3: 1 x 3, 4: 2 x 2, more: rows of 3)."""
+    if n == 4:
+        return 2, 2
+    columns = min(n, 3)
+    return math.ceil(n / columns), columns
+
+
 def plot_figure7(groups, finals, path, block=100):
+    """Draw Figure 7 (:func:`draw_figure7`) into the PNG ``path``; returns ``path``."""
+    with matplotlib.rc_context(STYLE):
+        draw_figure7(groups, finals, block).savefig(path, dpi=DPI)
+    return path
+
+
+def draw_figure7(groups, finals, block=100):
+    """Figure 7 as a matplotlib ``Figure``: a learning-curve panel per goal setting, beside the final bars."""
     goals = sorted({g for _, g in groups})
     methods = ordered_methods(m for m, _ in groups)
+    rows, columns = panel_grid(len(goals))
     with matplotlib.rc_context(STYLE):
-        fig = Figure(figsize=(14, 7.5), layout="constrained")
-        left, right = fig.subfigures(1, 2, width_ratios=(2.1, 1))
-        axes = left.subplots(2, 2, sharex=True, sharey=True).ravel()
+        fig = Figure(figsize=(4.6 * columns + 4.8, 3.2 * rows + 1.3), layout="constrained")
+        left, right = fig.subfigures(1, 2, width_ratios=(4.6 * columns, 4.8))
+        grid = left.subplots(rows, columns, sharey=True, squeeze=False)
+        axes = grid.ravel()
+        for ax in axes[len(goals) :]:  # only when the settings do not fill the last row (5 or more)
+            ax.remove()
         for ax, g in zip(axes, goals, strict=False):
             _curves(ax, groups, g, methods, block)
-        for ax in axes[len(goals) :]:
-            ax.set_visible(False)
-        for ax in axes[2:]:
             ax.set_xlabel("episode")
-        for ax in axes[::2]:
+        for ax in grid[:, 0]:
             ax.set_ylabel(f"steps to goal per {block} episodes")
         bar = right.subplots()
         width = 0.8 / len(methods)
@@ -142,8 +161,7 @@ def plot_figure7(groups, finals, path, block=100):
         fig.suptitle(
             "Figure 7: robot navigation, steps to goal (mean over runs, shaded: interquartile range)"
         )
-        fig.savefig(path, dpi=DPI)
-    return path
+    return fig
 
 
 def _p_text(p):

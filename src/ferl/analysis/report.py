@@ -3,7 +3,8 @@
 ``write_report(OUT)`` reads every finished run ``OUT/runs/<name>/`` (those with ``run.json``; dot-directories
 and unfinished runs are ignored) and writes ``OUT/report/``: ``figure4.png`` .. ``figure9.png``, and
 ``report.md`` and ``report.html`` with the same sections. It works on any subset of methods, schedules and
-runs; a figure whose inputs are absent is replaced by a line saying why. Every comparison with the paper
+runs: the sections of a task without runs are left out, and a figure whose inputs are absent is replaced by a
+line saying why. Every comparison with the paper
 (:mod:`ferl.analysis.paper_values`) carries a verdict computed from the numbers.
 
 Command line: ``python -m ferl.analysis.report OUT``.
@@ -19,7 +20,7 @@ from pathlib import Path
 
 from ferl.analysis import figure4, figure5, figure6, figure7, figure8, figure9
 from ferl.analysis import paper_values as pv
-from ferl.analysis.report_parts import n_goals, section
+from ferl.analysis.report_parts import grid_runs, n_goals, robot_runs, section
 from ferl.experiments import results
 
 REPORT_DIR = "report"
@@ -126,6 +127,9 @@ def overview_section(runs, problems):
     if sources:
         text.append("Digit images from: " + "; ".join(sources) + ".")
     text += [f"Left out: {p}" for p in problems]
+    if not grid_runs(runs) or not robot_runs(runs):
+        shown = "robot navigation (Figures 7-9)" if not grid_runs(runs) else "digit floor (Figures 4-6)"
+        text.append(f"Only the {shown} sections: the other task has no runs here.")
     text.append(
         f"The paper has {pv.GRID_RUNS.value} gridworld runs per method and schedule (3 x 9 schedules) "
         f"and {pv.ROBOT_RUNS.value} robot runs per method and goal setting."
@@ -134,16 +138,26 @@ def overview_section(runs, problems):
 
 
 def build_sections(runs, figure_dir=None):
-    """The report's sections; PNGs go into ``figure_dir`` (``None``: numbers only, no figures)."""
-    return [
-        figure4.figure4_section(runs, figure_dir),
-        figure4.success_section(runs),
-        figure5.figure5_section(runs, figure_dir),
-        figure6.figure6_section(runs, figure_dir),
-        figure7.figure7_section(runs, figure_dir),
-        figure8.figure8_section(runs, figure_dir),
-        figure9.figure9_section(runs, figure_dir),
-    ]
+    """The report's sections; PNGs go into ``figure_dir`` (``None``: numbers only, no figures).
+
+    The sections of a task (digit floor: Figures 4-6 and the success rates; robot: Figures 7-9) are left out
+    when the runs hold none of that task.
+    """
+    sections = []
+    if grid_runs(runs):
+        sections += [
+            figure4.figure4_section(runs, figure_dir),
+            figure4.success_section(runs),
+            figure5.figure5_section(runs, figure_dir),
+            figure6.figure6_section(runs, figure_dir),
+        ]
+    if robot_runs(runs):
+        sections += [
+            figure7.figure7_section(runs, figure_dir),
+            figure8.figure8_section(runs, figure_dir),
+            figure9.figure9_section(runs, figure_dir),
+        ]
+    return sections
 
 
 def differences_section(runs, sections=None):
