@@ -15,11 +15,13 @@ loops of ``ferl.engine``, so the two give identical episodes for the same random
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
+import gymnasium as gym
 import numpy as np
 
 from ferl.agents import traces as tr_
-from ferl.approximators.base import ActionValueFunction, as_sparse
+from ferl.approximators.base import ActionValueFunction, Seed, State, as_sparse
 from ferl.approximators.free_energy import fe_action_value, fe_value_and_hidden, sigmoid
 from ferl.approximators.neural_net import nn_action_value
 from ferl.compiled import kernel
@@ -279,7 +281,17 @@ class SarsaLambda:
     flat observation vector and a ``Discrete`` action space.
     """
 
-    def __init__(self, approximator, *, alpha, gamma, lam, tau0, tauk, seed=None):
+    def __init__(
+        self,
+        approximator: ActionValueFunction,
+        *,
+        alpha: float,
+        gamma: float,
+        lam: float,
+        tau0: float,
+        tauk: float,
+        seed: Seed = None,
+    ) -> None:
         if not isinstance(approximator, ActionValueFunction):
             raise ValueError(f"approximator must be a FreeEnergyQ or NeuralNetQ, got {approximator!r}")
         self.approximator = approximator
@@ -295,7 +307,7 @@ class SarsaLambda:
         self._work = np.zeros((2, approximator.n_hidden))
         self._q = np.zeros(approximator.n_actions)
 
-    def temperature(self, episode=None):
+    def temperature(self, episode: int | None = None) -> float:
         """tau(i) of eq. 14 for episode ``i`` (default: the next episode to run)."""
         return temperature(self.tau0, self.tauk, self.episodes_done if episode is None else episode)
 
@@ -313,13 +325,13 @@ class SarsaLambda:
             return np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(val, dtype=np.float64)
         return as_sparse(obs, self.approximator.n_inputs)
 
-    def act(self, state, tau=None):
+    def act(self, state: State, tau: float | None = None) -> int:
         """A softmax action for ``state`` at temperature ``tau`` (default: the current schedule value)."""
         idx, val = as_sparse(state, self.approximator.n_inputs)
         tau = self.temperature() if tau is None else tau
         return int(select_action(*self._args(), idx, val, idx.size, tau, self.rng, self._work, self._q))
 
-    def run_episode(self, env, seed=None):
+    def run_episode(self, env: gym.Env, seed: int | None = None) -> dict[str, int | float]:
         """Run and learn from one episode; returns ``{"episode", "reward", "steps", "tau"}``.
 
         Raises :class:`DivergedError` at the first step whose TD error or action values are NaN/inf.
@@ -358,7 +370,14 @@ class SarsaLambda:
         self.episodes_done += 1
         return {"episode": episode, "reward": total, "steps": steps, "tau": tau}
 
-    def learn(self, env, n_episodes, *, seed=None, callback=None):
+    def learn(
+        self,
+        env: gym.Env,
+        n_episodes: int,
+        *,
+        seed: int | None = None,
+        callback: Callable[[dict[str, int | float]], None] | None = None,
+    ) -> list[dict[str, int | float]]:
         """Run ``n_episodes`` learning episodes; ``seed`` seeds the environment's first reset.
 
         ``callback(record)`` is called after each episode. Returns the list of per-episode records.

@@ -6,8 +6,15 @@ import json
 import os
 import zipfile
 from pathlib import Path
+from typing import Self
 
 import numpy as np
+import numpy.typing as npt
+
+#: A state: a flat array of the observation's values (binary or real, any numeric dtype).
+State = npt.ArrayLike
+#: What seeds a random stream (anything ``numpy.random.default_rng`` takes).
+Seed = int | np.random.SeedSequence | np.random.Generator | None
 
 
 def as_sparse(state, n_inputs):
@@ -36,7 +43,7 @@ class ActionValueFunction:
 
     kind: int  # which compiled kernels the learner uses for this approximator
 
-    def __init__(self, n_inputs, n_actions, n_hidden, seed):
+    def __init__(self, n_inputs: int, n_actions: int, n_hidden: int, seed: Seed) -> None:
         self.n_inputs = check_positive_int("n_inputs", n_inputs)
         self.n_actions = check_positive_int("n_actions", n_actions)
         self.n_hidden = check_positive_int("n_hidden", n_hidden)
@@ -57,18 +64,18 @@ class ActionValueFunction:
         return int(action)
 
     @property
-    def scale(self):  # overridden by FreeEnergyQ; NNRL has no scale (Z = 1)
+    def scale(self) -> float:  # overridden by FreeEnergyQ; NNRL has no scale (Z = 1)
         return getattr(self, "_scale", 1.0)
 
     @scale.setter
-    def scale(self, value):
+    def scale(self, value: float) -> None:
         self._scale = float(value)
 
-    def greedy_action(self, state):
+    def greedy_action(self, state: State) -> int:
         """argmax_a Q(s, a) (ties go to the lowest action index)."""
         return int(np.argmax(self.values(state)))
 
-    def astype(self, dtype):
+    def astype(self, dtype: npt.DTypeLike) -> Self:
         """Cast the parameters in place (``float64`` is the reference; ``float32`` halves the memory).
 
         Do it before building a ``SarsaLambda``: the learner takes over ``W`` and ``b_state``.
@@ -80,7 +87,7 @@ class ActionValueFunction:
     def _extra_state(self):
         return {}
 
-    def save(self, path):
+    def save(self, path: str | os.PathLike) -> None:
         """Write the parameters and shape to an ``.npz`` file that :func:`load_approximator` reads back.
 
         The file is written under a temporary name and renamed, so an interrupted save leaves no file
@@ -100,7 +107,7 @@ class ActionValueFunction:
         os.replace(tmp, path)
 
 
-def load_approximator(path):
+def load_approximator(path: str | os.PathLike) -> ActionValueFunction:
     """Read a file written by ``save`` back into a :class:`FreeEnergyQ` or :class:`NeuralNetQ`."""
     from ferl.approximators.free_energy import FreeEnergyQ
     from ferl.approximators.neural_net import NeuralNetQ

@@ -17,13 +17,14 @@ its own compiled loop; :class:`FreeEnergyQ` is the Python face over the same ker
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
 from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic, overload
 
-from ferl.approximators.base import ActionValueFunction, as_sparse
+from ferl.approximators.base import ActionValueFunction, Seed, State, as_sparse
 from ferl.compiled import kernel
 
 
@@ -209,7 +210,15 @@ class FreeEnergyQ(ActionValueFunction):
 
     kind = 0  # the kernel switch of ferl.agents.sarsa
 
-    def __init__(self, n_inputs, n_actions, n_hidden=20, scale=1.0, seed=None, bias_init_std=0.0):
+    def __init__(
+        self,
+        n_inputs: int,
+        n_actions: int,
+        n_hidden: int = 20,
+        scale: float | Literal["sqrt_inputs"] = 1.0,
+        seed: Seed = None,
+        bias_init_std: float = 0.0,
+    ) -> None:
         super().__init__(n_inputs, n_actions, n_hidden, seed)
         self.scale = self._resolve_scale(scale, n_inputs)
         bias_init_std = self._check_nonnegative("bias_init_std", bias_init_std)
@@ -241,7 +250,7 @@ class FreeEnergyQ(ActionValueFunction):
         bias = fe_state_terms(p["W"], p["b_state"], p["b_hidden"], idx, val, idx.size, x)
         return idx, val, x, bias
 
-    def values(self, state):
+    def values(self, state: State) -> np.ndarray:
         """Q(s, a) for every action a, shape (n_actions,)."""
         _, _, x, bias = self._state_terms(state)
         p = self.params
@@ -252,11 +261,11 @@ class FreeEnergyQ(ActionValueFunction):
             ]
         )
 
-    def free_energy(self, state, action):
+    def free_energy(self, state: State, action: int) -> float:
         """F(s, a) of eq. 4 (unscaled)."""
         return -self.values(state)[self._check_action(action)] * self.scale
 
-    def hidden(self, state, action):
+    def hidden(self, state: State, action: int) -> np.ndarray:
         """Hidden activations h_k(s, a) of eq. 5, shape (n_hidden,)."""
         action = self._check_action(action)
         _, _, x, _ = self._state_terms(state)
@@ -264,7 +273,7 @@ class FreeEnergyQ(ActionValueFunction):
         fe_hidden(self.params["U"], x, action, h)
         return h
 
-    def gradient(self, state, action):
+    def gradient(self, state: State, action: int) -> dict[str, np.ndarray]:
         """dQ/dtheta = (1/Z) d(-F)/dtheta (eq. 9-10), a dict shaped like ``params``."""
         action = self._check_action(action)
         idx, val, _, _ = self._state_terms(state)

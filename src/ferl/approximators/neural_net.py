@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ferl.approximators.base import ActionValueFunction, as_sparse
+from ferl.approximators.base import ActionValueFunction, Seed, State, as_sparse
 from ferl.approximators.free_energy import sigmoid
 from ferl.compiled import kernel
 
@@ -57,7 +57,7 @@ class NeuralNetQ(ActionValueFunction):
 
     kind = 1  # the kernel switch of ferl.agents.sarsa
 
-    def __init__(self, n_inputs, n_actions, n_hidden=20, seed=None):
+    def __init__(self, n_inputs: int, n_actions: int, n_hidden: int = 20, seed: Seed = None) -> None:
         super().__init__(n_inputs, n_actions, n_hidden, seed)
         rng = self._init_rng
         self.params = {
@@ -65,7 +65,7 @@ class NeuralNetQ(ActionValueFunction):
             "V": rng.normal(0.0, 1.0, (n_hidden, n_actions)),
         }
 
-    def hidden(self, state, action=None):
+    def hidden(self, state: State, action: int | None = None) -> np.ndarray:
         """Hidden activations delta_k(s), shape (n_hidden,); they do not depend on the action."""
         if action is not None:
             self._check_action(action)
@@ -75,12 +75,12 @@ class NeuralNetQ(ActionValueFunction):
         nn_hidden(W, idx, val, idx.size, h)
         return h
 
-    def values(self, state):
+    def values(self, state: State) -> np.ndarray:
         """Q(s, a) for every action a, shape (n_actions,)."""
         h = self.hidden(state)
         return np.array([nn_action_value(self.params["V"], h, a) for a in range(self.n_actions)])
 
-    def gradient(self, state, action):
+    def gradient(self, state: State, action: int) -> dict[str, np.ndarray]:
         """dQ(s, a)/dtheta of eq. 15, a dict shaped like ``params``."""
         action = self._check_action(action)
         idx, val = as_sparse(state, self.n_inputs)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
+import gymnasium as gym
 import numpy as np
 
 from ferl import compiled
@@ -83,7 +85,9 @@ def _compiled_loop(env):
     return None, None
 
 
-def load_kernels(agent: SarsaLambda, env, *, seed=None, on_compile=None):
+def load_kernels(
+    agent: SarsaLambda, env: gym.Env, *, seed: int | None = None, on_compile: Callable[[], None] | None = None
+) -> float:
     """Compile the compiled episode loop for this learner and environment, or load it from Numba's cache,
     without running an episode; returns the seconds it took (0 for environments without one).
     ``on_compile()`` is called when it starts compiling (not when the loop is in Numba's cache).
@@ -104,7 +108,15 @@ def load_kernels(agent: SarsaLambda, env, *, seed=None, on_compile=None):
     return time.perf_counter() - start
 
 
-def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=None):
+def run(
+    agent: SarsaLambda,
+    env: gym.Env,
+    n_episodes: int,
+    *,
+    seed: int | None = None,
+    chunk: int = 1000,
+    on_chunk: Callable[[dict[str, np.ndarray]], None] | None = None,
+) -> dict[str, np.ndarray]:
     """Learn for ``n_episodes`` episodes; returns per-episode arrays (``episode``, ``reward``, ``steps``,
     ``tau``, and for the robot task ``goal``, ``start_area`` and ``collisions``). Counts are int64; the
     robot's ``goal`` and ``start_area`` are integer codes, indices into ``ferl.envs.robot_world.CORNERS``

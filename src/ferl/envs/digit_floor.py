@@ -48,6 +48,8 @@ whole learning runs on an environment's own arrays and random generator.
 
 from __future__ import annotations
 
+import os
+
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
@@ -150,12 +152,12 @@ class DigitFloorEnv(gym.Env):
 
     def __init__(
         self,
-        render_mode=None,
-        images_per_state=20,
-        mnist_path=None,
-        goal_reward=1.0,
-        premature_reward=-0.01,
-    ):
+        render_mode: str | None = None,
+        images_per_state: int = 20,
+        mnist_path: str | os.PathLike | None = None,
+        goal_reward: float = 1.0,
+        premature_reward: float = -0.01,
+    ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
@@ -184,7 +186,7 @@ class DigitFloorEnv(gym.Env):
         self.state = START_DIGIT - 1
 
     @property
-    def data_source(self):
+    def data_source(self) -> str:
         """Where the digit images come from (the shipped first 1000 MNIST training images, or given files)."""
         return self.pool.source
 
@@ -194,7 +196,7 @@ class DigitFloorEnv(gym.Env):
     def _info(self):
         return {"digit": self.state + 1, "image": int(self.choice[self.state])}
 
-    def reset(self, *, seed=None, options=None):
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         if seed is not None or self.images is None:
             self.images = draw_image_sets(self.np_random, self.pool, self.images_per_state)
@@ -203,7 +205,7 @@ class DigitFloorEnv(gym.Env):
         self.state = START_DIGIT - 1
         return self._obs(), self._info()
 
-    def step(self, action):
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self.images is None:
             raise RuntimeError("call reset() before step()")
         if not self.action_space.contains(action):
@@ -214,7 +216,7 @@ class DigitFloorEnv(gym.Env):
         self.state = int(state)
         return self._obs(), float(reward), bool(terminated), False, self._info()
 
-    def render(self):
+    def render(self) -> np.ndarray | str | None:
         if self.render_mode == "ansi":
             return self._render_ansi()
         if self.render_mode == "rgb_array":

@@ -155,7 +155,7 @@ class VisualNavigationEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, render_mode: str | None = None, **kwargs):
+    def __init__(self, render_mode: str | None = None, **kwargs: object) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
@@ -184,7 +184,7 @@ class VisualNavigationEnv(gym.Env):
 
     # --- Gymnasium API -------------------------------------------------------------------------------
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         goal = int(robot_reset(self.world, self.np_random, self.pose))
         options = {} if options is None else options
@@ -200,14 +200,14 @@ class VisualNavigationEnv(gym.Env):
         self._path = [(float(self.pose[0]), float(self.pose[1]))]
         return self._observation(), self._info()
 
-    def step(self, action):
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = self._check_action(action)
         reward, terminated, collided = robot_step(self.world, self.pose, self.goal, a, self.np_random)
         self._collided = bool(collided)
         self._path.append((float(self.pose[0]), float(self.pose[1])))
         return self._observation(), float(reward), bool(terminated), False, self._info()
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             logger.warn(
                 "You are calling render method without specifying any render mode. "

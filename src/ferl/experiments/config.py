@@ -84,22 +84,22 @@ def n_inputs_for(task, env_kwargs):
 
 
 def resolve_config(
-    task,
-    method,
+    task: str,
+    method: str,
     *,
-    episodes=None,
-    seed=0,
-    tau0=None,
-    tauk=None,
-    alpha=None,
-    gamma=None,
-    lam=None,
-    hidden=None,
-    scale=None,
-    dtype="float64",
-    bias_init_std=0.0,
-    env_kwargs=None,
-):
+    episodes: int | None = None,
+    seed: int = 0,
+    tau0: float | None = None,
+    tauk: float | None = None,
+    alpha: float | None = None,
+    gamma: float | None = None,
+    lam: float | None = None,
+    hidden: int | None = None,
+    scale: float | str | None = None,
+    dtype: str = "float64",
+    bias_init_std: float = 0.0,
+    env_kwargs: dict | None = None,
+) -> RunConfig:
     """Fill in the paper's settings for ``task`` and ``method`` and validate every value.
 
     Raises ``ValueError`` naming the first bad parameter.

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -96,7 +98,14 @@ def summarize(config, records, extra):
     }
 
 
-def train(config: RunConfig, out_dir=None, *, on_progress=None, chunk=500, on_compile=None):
+def train(
+    config: RunConfig,
+    out_dir: str | os.PathLike | None = None,
+    *,
+    on_progress: Callable[[dict[str, np.ndarray]], None] | None = None,
+    chunk: int = 500,
+    on_compile: Callable[[], None] | None = None,
+) -> RunResult:
     """Run one learning run; write its files into ``out_dir`` when given.
 
     ``on_progress(records)`` is called every ``chunk`` episodes with the records so far; ``on_compile()``
@@ -171,7 +180,7 @@ class StoredRun:
     env: object  # reset with the run's environment seed: the same image sets (digit floor) as in learning
 
 
-def load_run(directory):
+def load_run(directory: str | os.PathLike) -> StoredRun:
     """Read a run directory written by :func:`train` and rebuild its environment and learned model."""
     from ferl.approximators.base import load_approximator
 
