@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
+import gymnasium as gym
 import numpy as np
 
+from ferl import compiled
 from ferl.agents.sarsa import DivergedError, SarsaLambda, check_env, kernel_params
 from ferl.engine.digit_floor import run_digit_floor
 from ferl.engine.visual_navigation import run_visual_navigation
@@ -13,6 +16,13 @@ from ferl.envs.digit_floor import DigitFloorEnv
 from ferl.envs.visual_navigation import VisualNavigationEnv
 
 RECORD_KEYS = ("episode", "reward", "steps", "tau")
+#: The dtype of each of :data:`RECORD_KEYS`: episode and step counts are integers.
+RECORD_DTYPES = {"episode": np.int64, "reward": np.float64, "steps": np.int64, "tau": np.float64}
+
+
+def empty_records():
+    """The records of no episode: an empty array of its dtype for each of :data:`RECORD_KEYS`."""
+    return {key: np.zeros(0, dtype=RECORD_DTYPES[key]) for key in RECORD_KEYS}
 
 
 def _max_steps(env, default):
@@ -75,9 +85,12 @@ def _compiled_loop(env):
     return None, None
 
 
-def load_kernels(agent: SarsaLambda, env, *, seed=None):
+def load_kernels(
+    agent: SarsaLambda, env: gym.Env, *, seed: int | None = None, on_compile: Callable[[], None] | None = None
+) -> float:
     """Compile the compiled episode loop for this learner and environment, or load it from Numba's cache,
     without running an episode; returns the seconds it took (0 for environments without one).
+    ``on_compile()`` is called when it starts compiling (not when the loop is in Numba's cache).
 
     The first ``run`` in a process does this anyway; calling it first keeps that time (about a second from
     the cache, tens of seconds cold) out of a timing of the learning. The loop is called for zero episodes,
@@ -88,15 +101,28 @@ def load_kernels(agent: SarsaLambda, env, *, seed=None):
     if run_chunk is None:
         return 0.0
     check_env(agent.approximator, env)
-    env.reset(seed=seed)
-    start = time.perf_counter()
-    run_chunk(agent, env, agent.episodes_done, 0, False, _max_steps(env, default_steps))
+    with compiled.on_compile(on_compile or (lambda: None)):
+        env.reset(seed=seed)
+        start = time.perf_counter()
+        run_chunk(agent, env, agent.episodes_done, 0, False, _max_steps(env, default_steps))
     return time.perf_counter() - start
 
 
-def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=None, resume=False):
+def run(
+    agent: SarsaLambda,
+    env: gym.Env,
+    n_episodes: int,
+    *,
+    seed: int | None = None,
+    chunk: int = 1000,
+    on_chunk: Callable[[dict[str, np.ndarray]], None] | None = None,
+    resume: bool = False,
+) -> dict[str, np.ndarray]:
     """Learn for ``n_episodes`` episodes; returns per-episode arrays (``episode``, ``reward``, ``steps``,
-    ``tau``, and for the robot task ``goal``, ``start_area`` and ``collisions``).
+    ``tau``, and for the robot task ``goal``, ``start_area`` and ``collisions``). Counts are int64; the
+    robot's ``goal`` and ``start_area`` are integer codes, indices into ``ferl.envs.robot_world.CORNERS``
+    and ``START_AREAS`` (``ferl.experiments.results.episode_column`` turns them into the names that
+    ``episodes.parquet`` holds).
 
     ``seed`` seeds the environment's first reset (as ``SarsaLambda.learn`` does). ``on_chunk(records)`` is
     called after every ``chunk`` episodes with the arrays so far, for progress displays. Raises
@@ -115,7 +141,7 @@ def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=
         return {k: np.array([r[k] for r in out]) for k in RECORD_KEYS}
 
     max_steps = _max_steps(env, default_steps)
-    parts: dict[str, list] = {key: [np.zeros(0)] for key in RECORD_KEYS}
+    parts: dict[str, list] = {key: [empty] for key, empty in empty_records().items()}
 
     def records():
         return {k: np.concatenate(v) for k, v in parts.items()}

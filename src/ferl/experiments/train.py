@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,6 +28,7 @@ from ferl.engine.checkpoint import check_compatible, load_checkpoint, restore_ch
 from ferl.engine.runner import RECORD_KEYS
 from ferl.experiments import results
 from ferl.experiments.config import RunConfig, derive_seeds
+from ferl.experiments.provenance import provenance
 
 ENV_IDS = {"gridworld": "ferl/DigitFloor-v0", "robot": "ferl/VisualNavigation-v0"}
 ROBOT_RECORD_KEYS = ("goal", "collisions", "start_area")
@@ -93,6 +96,7 @@ def summarize(config, records, extra):
         "final_mean_steps": float(steps[last].mean()) if steps.size else math.nan,
         "ferl_version": ferl.__version__,
         "ferl_source_sha256": package_stamp(),
+        "provenance": provenance(),
         **extra,
     }
 
@@ -124,18 +128,20 @@ def check_out_dir(directory, *, overwrite=False, resume=False) -> None:
 
 def train(
     config: RunConfig,
-    out_dir=None,
+    out_dir: str | os.PathLike | None = None,
     *,
-    on_progress=None,
-    chunk=500,
-    overwrite=False,
-    resume=False,
-    checkpoint=None,
-    checkpoint_every=30.0,
-):
+    on_progress: Callable[[dict[str, np.ndarray]], None] | None = None,
+    chunk: int = 500,
+    on_compile: Callable[[], None] | None = None,
+    overwrite: bool = False,
+    resume: bool = False,
+    checkpoint: str | os.PathLike | None = None,
+    checkpoint_every: float = 30.0,
+) -> RunResult:
     """Run one learning run; write its files into ``out_dir`` when given.
 
-    ``on_progress(records)`` is called every ``chunk`` episodes with the records so far. A run that
+    ``on_progress(records)`` is called every ``chunk`` episodes with the records so far; ``on_compile()``
+    when the learning loop is compiled before the first episode (it was not in Numba's cache). A run that
     diverges stops there and is reported with ``diverged`` and ``diverged_episode`` in its summary.
 
     A finished run in ``out_dir`` is never replaced unless ``overwrite``; every check of the configuration
@@ -156,7 +162,7 @@ def train(
         previous = load_checkpoint(checkpoint)
         check_compatible(previous, checkpoint, stamp)
         earlier_wall = float(previous.meta.get("wall_seconds", 0.0))
-    load_seconds = load_kernels(agent, env, seed=env_seed)  # kept out of the learning time
+    load_seconds = load_kernels(agent, env, seed=env_seed, on_compile=on_compile)  # not in the learning time
     if previous is not None:
         restore_checkpoint(previous, agent, env, env_seed)
     if directory is not None:
@@ -186,7 +192,7 @@ def train(
     except DivergedError as err:
         records = getattr(err, "records", None) or _empty_records(config.task)
         diverged_at = err.episode
-    records = so_far(records)
+    records = results.episode_table(so_far(records))  # as episodes.parquet holds them (robot goals by name)
     wall = earlier_wall + time.perf_counter() - start
     extra = {
         "wall_seconds": wall,
@@ -270,7 +276,7 @@ class StoredRun:
     env: object  # reset with the run's environment seed: the same image sets (digit floor) as in learning
 
 
-def load_run(directory):
+def load_run(directory: str | os.PathLike) -> StoredRun:
     """Read a run directory written by :func:`train` and rebuild its environment and learned model."""
     from ferl.approximators.base import load_approximator
 
