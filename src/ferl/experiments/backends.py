@@ -111,7 +111,9 @@ def run_ray(configs: list[RunConfig], jobs: int | None, address: str | None) -> 
         started = True
     in_flight = {}  # object ref -> index of its config
     try:
-        task = ray.remote(num_cpus=1, max_retries=0)(execute_run)
+        # A task whose worker or node died is run again once (as the local pool does); a run that raises is
+        # not (execute_run returns its error as a result).
+        task = ray.remote(num_cpus=1, max_retries=1)(execute_run)
         queue = list(enumerate(configs))[::-1]
         cap = jobs if jobs else len(configs)
         while queue or in_flight:
