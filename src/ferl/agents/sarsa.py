@@ -23,6 +23,7 @@ from ferl.approximators.base import ActionValueFunction, as_sparse
 from ferl.approximators.free_energy import fe_action_value, fe_value_and_hidden, sigmoid
 from ferl.approximators.neural_net import nn_action_value
 from ferl.compiled import kernel
+from ferl.wrappers import keeps_observations
 
 FREE_ENERGY = 0
 NEURAL_NET = 1
@@ -305,9 +306,10 @@ class SarsaLambda:
 
     def _sparse(self, env, obs):
         """The nonzero entries of an observation. Environments that offer ``sparse_observation()`` (the
-        robot task) are read through it: it is cheaper and keeps the float64 proximity values that the
+        robot task) are read through it when no wrapper can change observations
+        (``ferl.wrappers.keeps_observations``): it is cheaper and keeps the float64 proximity values that the
         float32 ``Box`` observation rounds, so this loop and the compiled engine see the same numbers."""
-        sparse = getattr(env.unwrapped, "sparse_observation", None)
+        sparse = getattr(env.unwrapped, "sparse_observation", None) if keeps_observations(env) else None
         if sparse is not None:
             idx, val = sparse()
             return np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(val, dtype=np.float64)

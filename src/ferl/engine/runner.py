@@ -11,14 +11,9 @@ from ferl.engine.digit_floor import run_digit_floor
 from ferl.engine.visual_navigation import run_visual_navigation
 from ferl.envs.digit_floor import DigitFloorEnv
 from ferl.envs.visual_navigation import VisualNavigationEnv
+from ferl.wrappers import neutral_step_limit
 
 RECORD_KEYS = ("episode", "reward", "steps", "tau")
-
-
-def _max_steps(env, default):
-    spec = getattr(env, "spec", None)
-    steps = getattr(spec, "max_episode_steps", None)
-    return int(steps) if steps else default
 
 
 def _learner_args(agent):
@@ -66,13 +61,32 @@ def _visual_navigation_chunk(agent, env, first_episode, n, reset_first, max_step
     return done, out
 
 
+#: The step limit of the compiled loops for an environment without a ``TimeLimit``: none, in effect.
+NO_STEP_LIMIT = np.iinfo(np.int64).max
+
+_CHUNKS = {DigitFloorEnv: _digit_floor_chunk, VisualNavigationEnv: _visual_navigation_chunk}
+
+
 def _compiled_loop(env):
-    base = env.unwrapped
-    if isinstance(base, DigitFloorEnv):
-        return _digit_floor_chunk, 1000
-    if isinstance(base, VisualNavigationEnv):
-        return _visual_navigation_chunk, 2000
-    return None, None
+    """``(chunk function, step limit)`` of the compiled loop for ``env``, or ``(None, None)``.
+
+    The loop runs on ``env.unwrapped`` (a paper task itself, not a subclass), below the wrappers, so it is
+    used only when every wrapper is one whose effect it reproduces (``ferl.wrappers.NEUTRAL_WRAPPERS``): the
+    step limit is that of the shortest ``TimeLimit``.
+    """
+    run_chunk = _CHUNKS.get(type(env.unwrapped))
+    if run_chunk is None:
+        return None, None
+    neutral, limit = neutral_step_limit(env)
+    if not neutral:
+        return None, None
+    return run_chunk, NO_STEP_LIMIT if limit is None else limit
+
+
+def uses_compiled_loop(env) -> bool:
+    """Whether :func:`run` takes the compiled loop for ``env`` (a paper task whose wrappers are all neutral:
+    ``ferl.wrappers.NEUTRAL_WRAPPERS``); otherwise it runs ``SarsaLambda.learn``, through every wrapper."""
+    return _compiled_loop(env)[0] is not None
 
 
 def load_kernels(agent: SarsaLambda, env, *, seed=None):
@@ -84,13 +98,13 @@ def load_kernels(agent: SarsaLambda, env, *, seed=None):
     after ``env.reset(seed=seed)`` (the environment's arrays exist only after a reset): pass the ``seed``
     that the following ``run`` gets, whose own first reset then starts from the same state.
     """
-    run_chunk, default_steps = _compiled_loop(env)
+    run_chunk, max_steps = _compiled_loop(env)
     if run_chunk is None:
         return 0.0
     check_env(agent.approximator, env)
     env.reset(seed=seed)
     start = time.perf_counter()
-    run_chunk(agent, env, agent.episodes_done, 0, False, _max_steps(env, default_steps))
+    run_chunk(agent, env, agent.episodes_done, 0, False, max_steps)
     return time.perf_counter() - start
 
 
@@ -98,19 +112,23 @@ def run(agent: SarsaLambda, env, n_episodes, *, seed=None, chunk=1000, on_chunk=
     """Learn for ``n_episodes`` episodes; returns per-episode arrays (``episode``, ``reward``, ``steps``,
     ``tau``, and for the robot task ``goal``, ``start_area`` and ``collisions``).
 
-    ``seed`` seeds the environment's first reset (as ``SarsaLambda.learn`` does). ``on_chunk(records)`` is
-    called after every ``chunk`` episodes with the arrays so far, for progress displays. Raises
+    The compiled loop runs for the two paper tasks when their wrappers are all neutral
+    (:func:`uses_compiled_loop`); any other environment, or a paper task inside another wrapper (a reward
+    transform, episode statistics, an observation wrapper), runs ``agent.learn``, which steps through every
+    wrapper; its records are ``episode``, ``reward``, ``steps`` and ``tau``. Both loops give the same
+    episodes. ``seed`` seeds the environment's first reset (as ``SarsaLambda.learn`` does).
+    ``on_chunk(records)`` is called after every ``chunk`` episodes with the arrays so far, for progress
+    displays. Raises
     :class:`DivergedError` when Q becomes NaN or infinite; the episodes before it are in its ``records``.
     """
     if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 0:
         raise ValueError(f"n_episodes must be an integer >= 0, got {n_episodes!r}")
-    run_chunk, default_steps = _compiled_loop(env)
+    run_chunk, max_steps = _compiled_loop(env)
     check_env(agent.approximator, env)
     if run_chunk is None:
         out = agent.learn(env, n_episodes, seed=seed)
         return {k: np.array([r[k] for r in out]) for k in RECORD_KEYS}
 
-    max_steps = _max_steps(env, default_steps)
     parts: dict[str, list] = {key: [np.zeros(0)] for key in RECORD_KEYS}
 
     def records():
