@@ -117,3 +117,23 @@ def test_editing_a_called_kernel_in_another_file_recompiles_its_caller(tmp_path)
     callee.write_text(callee.read_text().replace("return 1", "return 2"))
     assert run() == {"value": 12, "hits": 0}  # the callee's file changed: the caller compiled again
     assert run() == {"value": 12, "hits": 1}
+
+
+@compiled.kernel
+def _draws(rng, out):
+    for i in range(out.shape[0]):
+        out[i] = compiled.generator_from(rng).random()
+
+
+def test_a_generator_handle_draws_the_generators_own_numbers():
+    import numpy as np
+
+    rng, twin = np.random.default_rng(7), np.random.default_rng(7)
+    handle = compiled.generator_handle(rng)
+    out = np.zeros(5)
+    draws = compiled.machine_code(_draws, (handle, out))
+    draws(handle, out)
+    np.testing.assert_array_equal(out, twin.random(5))
+    assert rng.random() == twin.random()  # the generator itself moved on by the five draws
+    _draws(rng, out)  # the kernel also takes the generator itself
+    np.testing.assert_array_equal(out, twin.random(5))

@@ -12,14 +12,16 @@ Numba's user-wide directory when the package folder is read-only).
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import hashlib
 from pathlib import Path
 
-from numba import njit
-from numba.core import caching
+import numpy as np
+from numba import config, njit, types
+from numba.core import caching, cgutils
 from numba.core.dispatcher import Dispatcher
-from numba.extending import overload
+from numba.extending import intrinsic, overload
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 
@@ -127,3 +129,66 @@ def in_dtype_of(array, x):
 def _in_dtype_of(array, x):
     dtype = array.dtype  # a Numba number type, which converts when called, as numpy's scalar types do
     return lambda array, x: dtype(x)
+
+
+def machine_code(dispatcher, args):
+    """The compiled function of ``dispatcher`` for arguments of the types of ``args``, as a Python callable
+    that skips Numba's dispatch: compiled (or loaded from the cache) here, without running it.
+
+    A call through a dispatcher first finds the types of all its arguments (``typeof``) to pick the machine
+    code; for a learning step's 22 arguments that costs several times the step itself (a ``Traces`` tuple
+    and a ``numpy.random.Generator`` are slow to type). The returned callable only converts the arguments:
+    call it with arguments of exactly the types of ``args`` (the same arrays, or arrays of the same dtype,
+    dimensions and layout; the same kinds of numbers). Under ``NUMBA_DISABLE_JIT=1`` it is the plain function.
+    """
+    if not isinstance(dispatcher, Dispatcher):
+        return dispatcher
+    return dispatcher.compile(tuple(dispatcher.typeof_pyval(a) for a in args))
+
+
+def generator_handle(rng):
+    """What a kernel takes for the ``numpy.random.Generator`` ``rng`` and turns back into it with
+    :func:`generator_from`, for :func:`machine_code` callables: the addresses of its bit generator's state and
+    functions (uint64 array), which convert in nanoseconds where a ``Generator`` takes microseconds (Numba
+    reads them through ctypes on every call). The kernel then draws from the same state with the same
+    functions, so the numbers are those of ``rng``; keep ``rng`` alive while the handle is used. Under
+    ``NUMBA_DISABLE_JIT=1`` the handle is ``rng`` itself."""
+    if config.DISABLE_JIT:
+        return rng
+    c = rng.bit_generator.ctypes
+    functions = (c.next_uint64, c.next_uint32, c.next_double)
+    addresses = [c.state_address, c.state.value, *(ctypes.cast(f, ctypes.c_void_p).value for f in functions)]
+    return np.array(addresses, dtype=np.uint64)
+
+
+def generator_from(handle):
+    """The ``Generator`` of a :func:`generator_handle` in a kernel (in Python the handle is the generator)."""
+    return handle
+
+
+_BIT_GENERATOR = types.NumPyRandomBitGeneratorType("bit_generator")
+# The fields of Numba's bit generator model that its unboxing fills, in the order of generator_handle.
+_HANDLE_FIELDS = ("state_address", "state", "fnptr_next_uint64", "fnptr_next_uint32", "fnptr_next_double")
+
+
+@intrinsic
+def _generator_at(typingctx, handle):
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        bit_generator = cgutils.create_struct_proxy(_BIT_GENERATOR)(context, builder)  # zero-filled
+        for i, field in enumerate(_HANDLE_FIELDS):
+            setattr(bit_generator, field, builder.load(cgutils.gep(builder, data, i)))
+        generator = cgutils.create_struct_proxy(signature.return_type)(context, builder)
+        generator.bit_generator = bit_generator._getvalue()  # no parent object, no meminfo: nothing owned
+        return generator._getvalue()
+
+    if isinstance(handle, types.Array) and handle.dtype == types.uint64 and handle.ndim == 1:
+        return types.NumPyRandomGeneratorType("generator")(handle), codegen
+    return None
+
+
+@overload(generator_from, inline="always")
+def _generator_from(handle):
+    if isinstance(handle, types.NumPyRandomGeneratorType):
+        return lambda handle: handle
+    return lambda handle: _generator_at(handle)

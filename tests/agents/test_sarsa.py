@@ -466,3 +466,15 @@ def test_nan_in_one_action_row_raises_diverged():
     agent = SarsaLambda(approx, alpha=0.28, seed=0, **HYPER)
     with pytest.raises(DivergedError):
         agent.learn(env, 3, seed=0)
+
+
+def test_a_replaced_random_generator_is_the_one_learn_draws_from(make_toy_env):
+    hyper = {"alpha": 0.1, "gamma": 0.9, "lam": 0.8, "tau0": 1.0, "tauk": 0.0}
+    agent = SarsaLambda(FreeEnergyQ(N, A, K, seed=0), seed=1, **hyper)
+    env = make_toy_env()
+    agent.learn(env, 2, seed=0)
+    old, agent.rng = agent.rng, np.random.default_rng(2)
+    old_state, new_state = old.bit_generator.state, agent.rng.bit_generator.state
+    agent.learn(env, 2)
+    assert old.bit_generator.state == old_state
+    assert agent.rng.bit_generator.state != new_state

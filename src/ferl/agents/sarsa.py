@@ -22,7 +22,7 @@ from ferl.agents import traces as tr_
 from ferl.approximators.base import ActionValueFunction, as_sparse
 from ferl.approximators.free_energy import fe_action_value, fe_value_and_hidden, sigmoid
 from ferl.approximators.neural_net import nn_action_value
-from ferl.compiled import kernel
+from ferl.compiled import generator_from, generator_handle, kernel, machine_code
 from ferl.wrappers import keeps_observations
 
 FREE_ENERGY = 0
@@ -209,6 +209,55 @@ def sarsa_step(
     return next_action, delta
 
 
+@kernel
+def dense_to_sparse(obs, idx, val):
+    """Write the nonzero entries of the float64 vector ``obs`` into ``idx`` and ``val`` (the compiled form of
+    ``ferl.approximators.base.as_sparse``); returns their count, or -1 when ``obs`` holds NaN or inf."""
+    n = 0
+    for i in range(obs.shape[0]):
+        x = obs[i]
+        if not math.isfinite(x):
+            return -1
+        if x != 0.0:
+            idx[n] = i
+            val[n] = x
+            n += 1
+    return n
+
+
+@kernel
+def loop_select(kind, head, b_action, b_hidden, scale, tr, idx, val, nnz, tau, rng_handle, work, q):
+    """:func:`select_action` with the random generator given by ``ferl.compiled.generator_handle``."""
+    rng = generator_from(rng_handle)
+    return select_action(kind, head, b_action, b_hidden, scale, tr, idx, val, nnz, tau, rng, work, q)
+
+
+@kernel
+def loop_step(
+    kind, head, b_action, b_hidden, scale, tr,
+    idx, val, nnz, action, reward, terminal, obs, nidx, nval, nnnz,
+    gamma, lam, alpha, tau, rng_handle, work, q,
+):  # fmt: skip
+    """:func:`sarsa_step` for the Python loop of :class:`SarsaLambda`, the random generator given by
+    ``ferl.compiled.generator_handle``; returns ``(a_{t+1}, delta_t, nnz of s_{t+1})``.
+
+    With ``nnnz < 0`` the next state is the dense float64 vector ``obs``, converted first into ``nidx`` and
+    ``nval`` (:func:`dense_to_sparse`); then a non-finite ``obs`` returns ``(-1, nan, -1)`` without any
+    update. Otherwise ``nidx[:nnnz]``, ``nval[:nnnz]`` hold it already and ``obs`` is not read.
+    """
+    if nnnz < 0:
+        nnnz = dense_to_sparse(obs, nidx, nval)
+        if nnnz < 0:
+            return -1, math.nan, -1
+    rng = generator_from(rng_handle)
+    next_action, delta = sarsa_step(
+        kind, head, b_action, b_hidden, scale, tr,
+        idx, val, nnz, action, reward, terminal, nidx, nval, nnnz,
+        gamma, lam, alpha, tau, rng, work, q,
+    )  # fmt: skip
+    return next_action, delta, nnnz
+
+
 def kernel_params(approximator: ActionValueFunction):
     """The small parameter arrays in the order the kernels take them: head (U or V), b_action, b_hidden.
 
@@ -219,6 +268,14 @@ def kernel_params(approximator: ActionValueFunction):
         return p["U"], p["b_action"], p["b_hidden"]
     empty = np.zeros(0, dtype=p["W"].dtype)
     return p["V"], empty, empty
+
+
+def _flat(obs, n_inputs):
+    """``obs`` as an array, refused unless it is a flat vector of length ``n_inputs`` (as ``as_sparse``)."""
+    s = np.asarray(obs)
+    if s.shape != (n_inputs,):
+        raise ValueError(f"state must be a flat vector of length {n_inputs}, got shape {s.shape}")
+    return s
 
 
 def check_env(approximator: ActionValueFunction, env) -> None:
@@ -295,6 +352,7 @@ class SarsaLambda:
         # float64 scratch even for float32 parameters: the exponentials and the TD error are float64
         self._work = np.zeros((2, approximator.n_hidden))
         self._q = np.zeros(approximator.n_actions)
+        self._calls = None  # see _compiled_calls
 
     def temperature(self, episode=None):
         """tau(i) of eq. 14 for episode ``i`` (default: the next episode to run)."""
@@ -304,16 +362,30 @@ class SarsaLambda:
         a = self.approximator
         return (a.kind, *kernel_params(a), a.scale, self.traces)
 
-    def _sparse(self, env, obs):
-        """The nonzero entries of an observation. Environments that offer ``sparse_observation()`` (the
-        robot task) are read through it when no wrapper can change observations
-        (``ferl.wrappers.keeps_observations``): it is cheaper and keeps the float64 proximity values that the
-        float32 ``Box`` observation rounds, so this loop and the compiled engine see the same numbers."""
-        sparse = getattr(env.unwrapped, "sparse_observation", None) if keeps_observations(env) else None
-        if sparse is not None:
-            idx, val = sparse()
-            return np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(val, dtype=np.float64)
-        return as_sparse(obs, self.approximator.n_inputs)
+    def _compiled_calls(self):
+        """The machine code of the kernels of :meth:`run_episode` for this learner's arrays and random
+        generator (``ferl.compiled.machine_code``), with their buffers; built again only when an array or the
+        generator was replaced."""
+        args = self._args()
+        owned = (*args[1:4], args[5], self.rng, self._work, self._q)
+        if self._calls is not None and all(a is b for a, b in zip(self._calls[0], owned, strict=True)):
+            return self._calls[1]
+        n = self.approximator.n_inputs
+        buffers = tuple((np.zeros(n, np.int64), np.zeros(n)) for _ in range(2))
+        (idx, val), (nidx, nval) = buffers
+        dense = np.zeros(n)
+        rng = generator_handle(self.rng)
+        end = (self.gamma, self.lam, self.alpha, 1.0, rng, self._work, self._q)
+        calls = (
+            machine_code(loop_select, (*args, idx, val, 0, 1.0, rng, self._work, self._q)),
+            machine_code(loop_step, (*args, idx, val, 0, 0, 0.0, False, dense, nidx, nval, 0, *end)),
+            machine_code(dense_to_sparse, (dense, idx, val)),
+            rng,
+            buffers,
+            dense,
+        )
+        self._calls = (owned, calls)
+        return calls
 
     def act(self, state, tau=None):
         """A softmax action for ``state`` at temperature ``tau`` (default: the current schedule value)."""
@@ -324,37 +396,67 @@ class SarsaLambda:
     def run_episode(self, env, seed=None):
         """Run and learn from one episode; returns ``{"episode", "reward", "steps", "tau"}``.
 
-        Raises :class:`DivergedError` at the first step whose TD error or action values are NaN/inf.
+        The observations are those of ``env``, wrappers included. Only when no wrapper can change them
+        (``ferl.wrappers.keeps_observations``) and the task offers ``sparse_observation()`` (the robot
+        task) is the state read from the task through it: that is cheaper, and keeps the float64 proximity
+        values that the float32 ``Box`` observation rounds, so this loop and the compiled engine see the
+        same numbers. Each step is one call of compiled code (:func:`loop_step`, without Numba's dispatch:
+        ``ferl.compiled.machine_code``), so that a user's environment, not ferl, limits the speed.
+
+        Raises :class:`DivergedError` at the first step whose TD error or action values are NaN/inf, and
+        ``ValueError`` for an observation that is not a finite vector of the approximator's length.
         """
         check_env(self.approximator, env)
         episode = self.episodes_done
         tau = self.temperature(episode)
-        n_actions = self.approximator.n_actions
+        n_inputs, n_actions = self.approximator.n_inputs, self.approximator.n_actions
+        select, step, to_sparse, rng, buffers, dense = self._compiled_calls()
+        sparse = getattr(env.unwrapped, "sparse_observation", None) if keeps_observations(env) else None
+        (idx, val), (nidx, nval) = buffers
+        gamma, lam, alpha, work, q = self.gamma, self.lam, self.alpha, self._work, self._q
+        args = self._args()
+
+        def read(obs, into_idx, into_val):
+            """The state after a reset or step into a pair of buffers; its nonzero count, or -1 for a dense
+            observation copied into ``dense`` for ``step`` to convert."""
+            if sparse is not None:
+                i, v = sparse()
+                into_idx[: i.size] = i
+                into_val[: i.size] = v
+                return i.size
+            dense[:] = _flat(obs, n_inputs)
+            return -1
+
         obs, _ = env.reset(seed=seed)
-        idx, val = self._sparse(env, obs)
-        action = int(select_action(*self._args(), idx, val, idx.size, tau, self.rng, self._work, self._q))
+        nnz = read(obs, idx, val)
+        if nnz < 0:
+            nnz = to_sparse(dense, idx, val)
+        if nnz < 0:
+            raise ValueError("state contains NaN or infinite values")
+        action = int(select(*args, idx, val, nnz, tau, rng, work, q))
         if action < 0:
             raise DivergedError(episode)
         total, steps = 0.0, 0
-        args = self._args()
         try:
             while True:
                 obs, reward, terminated, truncated, _ = env.step(action)
                 steps += 1
-                total += float(reward)
-                nidx, nval = self._sparse(env, obs)
-                next_action, delta = sarsa_step(
-                    *args, idx, val, idx.size, action, float(reward), bool(terminated),
-                    nidx, nval, nidx.size, self.gamma, self.lam, self.alpha, tau, self.rng,
-                    self._work, self._q,
+                reward, terminated = float(reward), bool(terminated)
+                total += reward
+                nnnz = read(obs, nidx, nval)
+                next_action, delta, nnnz = step(
+                    *args, idx, val, nnz, action, reward, terminated, dense, nidx, nval, nnnz,
+                    gamma, lam, alpha, tau, rng, work, q,
                 )  # fmt: skip
+                if nnnz < 0:
+                    raise ValueError("state contains NaN or infinite values")
                 if not math.isfinite(delta):
                     raise DivergedError(episode)
                 if terminated or truncated:
                     break
                 if not 0 <= next_action < n_actions:
                     raise DivergedError(episode)
-                idx, val, action = nidx, nval, next_action
+                idx, val, nidx, nval, nnz, action = nidx, nval, idx, val, nnnz, next_action
         finally:
             tr_.fold(self.traces, True)
         self.episodes_done += 1
