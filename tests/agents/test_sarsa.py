@@ -379,6 +379,20 @@ def test_act_returns_valid_action_and_follows_softmax():
         agent.act(np.zeros(N + 1))
 
 
+def test_act_at_tau_zero_is_greedy_with_ties_to_the_lowest_action():
+    approx = FreeEnergyQ(N, A, K, seed=3)
+    approx.params["U"][:] = [[-0.5] * K, [0.5] * K, [0.5] * K]  # actions 1 and 2 tie
+    agent = SarsaLambda(approx, alpha=0.1, gamma=0.9, lam=0.5, tau0=1.0, tauk=0.0, seed=0)
+    s = np.zeros(N)
+    s[:3] = 1
+    state = agent.rng.bit_generator.state
+    assert {agent.act(s, tau=0) for _ in range(20)} == {1}
+    assert agent.rng.bit_generator.state == state  # the greedy action draws nothing
+    for bad in (-0.1, float("nan"), float("inf"), "0"):
+        with pytest.raises(ValueError, match="tau"):
+            agent.act(s, tau=bad)
+
+
 # ------------------------------------------------------------------------------------------ validation
 
 

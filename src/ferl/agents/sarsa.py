@@ -388,9 +388,13 @@ class SarsaLambda:
         return calls
 
     def act(self, state, tau=None):
-        """A softmax action for ``state`` at temperature ``tau`` (default: the current schedule value)."""
+        """An action for ``state``: softmax (eq. 13) at temperature ``tau`` (default: the current schedule
+        value), or with ``tau=0`` the greedy action argmax_a Q(s, a), ties to the lowest action index (no draw
+        from the learner's random stream)."""
+        tau = self.temperature() if tau is None else _check_rate("tau", tau, 0.0, math.inf)
+        if tau == 0.0:
+            return self.approximator.greedy_action(state)
         idx, val = as_sparse(state, self.approximator.n_inputs)
-        tau = self.temperature() if tau is None else tau
         return int(select_action(*self._args(), idx, val, idx.size, tau, self.rng, self._work, self._q))
 
     def run_episode(self, env, seed=None):
