@@ -732,5 +732,62 @@ def animate(
     _say(f"episode from {where} to goal {goal_name}: {result}")
 
 
+# --- ferl evaluate ----------------------------------------------------------------------------------
+
+
+def _fmt_steps(value):
+    return "-" if value is None or value != value else f"{value:.1f}"
+
+
+@app.command()
+def evaluate(
+    run_dir: Annotated[Path, typer.Argument(help="A finished run directory (with run.json).")],
+    episodes: Annotated[int, typer.Option(min=0, help="Episodes to play with the learned policy.")] = 100,
+    greedy: Annotated[
+        bool, typer.Option("--greedy", help="Play argmax Q (ties: lowest action), not the final softmax.")
+    ] = False,
+    seed: Annotated[int, typer.Option(help="Seed of the softmax draws (robot: also of the starts).")] = 0,
+):
+    """Play a learned run's policy without learning: its success criterion, steps to the goal and, for the
+    robot, every start area and goal pair."""
+    from ferl.analysis.evaluate import evaluate_run
+    from ferl.experiments import results
+
+    if not run_dir.is_dir():
+        _fail_text(f"{run_dir}: no such run directory")
+    if not (run_dir / results.RUN_FILE).is_file():
+        _fail_text(f"{run_dir}: not a finished run (no {results.RUN_FILE})")
+    try:
+        ev = evaluate_run(run_dir, episodes, greedy=greedy, seed=seed)
+    except (ValueError, OSError, KeyError, TypeError) as exc:
+        _fail_text(f"{run_dir}: cannot evaluate the run: {exc}")
+    table = Table(title=f"evaluation of {escape(str(run_dir))}", show_header=False)
+    policy = "greedy (argmax Q)" if ev.tau == 0.0 else f"softmax at the final temperature tau = {ev.tau:.4g}"
+    rows = [("policy", policy), ("episodes played", str(len(ev.episodes["steps"])))]
+    rows.append(("reached the goal", f"{ev.reached_fraction:.1%}" if len(ev.episodes["steps"]) else "-"))
+    rows.append(("mean steps to the goal (episodes that reached it)", _fmt_steps(ev.mean_steps_to_goal)))
+    if ev.task == "gridworld":
+        rows.append(("success (greedy optimal for all 160 images)", str(ev.success)))
+        rows.append(("greedy optimal fraction", f"{ev.greedy_optimal_fraction:.3f}"))
+    else:
+        solved = sum(p["from_centre_reached"] for p in ev.pairs)
+        rows.append(("success (every pair reached from its area centre)", str(ev.success)))
+        rows.append(("pairs reached from the area centres", f"{solved} of {len(ev.pairs)}"))
+    for key, value in rows:
+        table.add_row(key, value)
+    console.print(table)
+    if ev.pairs:
+        pairs = Table(title="start area -> goal")
+        for col in ("pair", "from centre", "steps", "episodes", "reached", "mean steps"):
+            pairs.add_column(col, justify="right")
+        for p in ev.pairs:
+            centre = "reached" if p["from_centre_reached"] else "not reached"
+            pairs.add_row(
+                p["pair"], centre, str(p["from_centre_steps"]),
+                str(p["episodes"]), str(p["reached"]), _fmt_steps(p["mean_steps_reached"]),
+            )  # fmt: skip
+        console.print(pairs)
+
+
 def main():
     app()
