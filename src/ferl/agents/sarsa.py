@@ -15,7 +15,9 @@ loops of ``ferl.engine``, so the two give identical episodes for the same random
 from __future__ import annotations
 
 import math
+import warnings
 
+import gymnasium as gym
 import numpy as np
 
 from ferl.agents import traces as tr_
@@ -287,9 +289,12 @@ def check_env(approximator: ActionValueFunction, env) -> None:
     obs_shape = getattr(env.observation_space, "shape", None)
     n_actions = getattr(env.action_space, "n", None)
     if obs_shape is None or len(obs_shape) != 1 or n_actions is None:
+        hint = ""
+        if isinstance(env.observation_space, gym.spaces.Discrete):
+            hint = " (ferl.wrappers.OneHotObservation makes a Discrete observation a one-hot vector)"
         raise ValueError(
             f"the environment needs a flat observation space and a Discrete action space, got "
-            f"{env.observation_space} and {env.action_space}"
+            f"{env.observation_space} and {env.action_space}{hint}"
         )
     if obs_shape[0] != approximator.n_inputs or int(n_actions) != approximator.n_actions:
         name = getattr(getattr(env, "spec", None), "id", None) or type(env.unwrapped).__name__
@@ -297,6 +302,25 @@ def check_env(approximator: ActionValueFunction, env) -> None:
             f"the approximator has {approximator.n_inputs} inputs and {approximator.n_actions} actions, but "
             f"{name} has observations of length {obs_shape[0]} and {int(n_actions)} actions"
         )
+
+
+def warn_unless_unit_inputs(env) -> bool:
+    """Warn (and return True) when ``env``'s observation space is a ``Box`` reaching outside [0, 1].
+
+    The free energy of eq. 4-6 and the net of eq. 15 are made for binary state vectors (the paper's images,
+    plus proximity values in [0, 1]); raw continuous inputs such as CartPole's velocities learn badly or
+    diverge. ``ferl.wrappers.BinnedObservation`` binarises them.
+    """
+    space = env.observation_space
+    if not isinstance(space, gym.spaces.Box) or (np.all(space.low >= 0.0) and np.all(space.high <= 1.0)):
+        return False
+    name = getattr(getattr(env, "spec", None), "id", None) or type(env.unwrapped).__name__
+    warnings.warn(
+        f"{name} has observations outside [0, 1] ({space}): the learners expect binary or [0, 1] inputs; "
+        "wrap the environment in ferl.wrappers.BinnedObservation (or another binary coding)",
+        stacklevel=3,
+    )
+    return True
 
 
 class DivergedError(RuntimeError):
@@ -469,10 +493,12 @@ class SarsaLambda:
     def learn(self, env, n_episodes, *, seed=None, callback=None):
         """Run ``n_episodes`` learning episodes; ``seed`` seeds the environment's first reset.
 
-        ``callback(record)`` is called after each episode. Returns the list of per-episode records.
+        ``callback(record)`` is called after each episode. Returns the list of per-episode records. Warns
+        when the observation space reaches outside [0, 1] (:func:`warn_unless_unit_inputs`).
         """
         if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 0:
             raise ValueError(f"n_episodes must be an integer >= 0, got {n_episodes!r}")
+        warn_unless_unit_inputs(env)
         records = []
         for i in range(n_episodes):
             record = self.run_episode(env, seed=seed if i == 0 else None)
