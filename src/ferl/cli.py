@@ -294,16 +294,21 @@ def train_robot(
 class BenchTask(enum.StrEnum):
     gridworld = "gridworld"
     robot = "robot"
+    frozenlake = "frozenlake"
     all = "all"
 
 
 @app.command()
 def bench(
     task: Annotated[
-        BenchTask, typer.Option(help="Which task to time ('all': digit floor, robot 1 and 4 goals).")
+        BenchTask,
+        typer.Option(
+            help="Which task to time ('all': digit floor, robot 1 and 4 goals; 'frozenlake': the Python loop "
+            "on a user's environment, FrozenLake-v1 with one-hot observations)."
+        ),
     ] = (BenchTask.all),
     episodes: Annotated[
-        int | None, typer.Option(min=1, help="Episodes per method [digit floor 3000, robot 20].")
+        int | None, typer.Option(min=1, help="Episodes per method [floor 3000, robot 20, frozenlake 3000].")
     ] = None,
     goals: Annotated[
         list[int] | None, typer.Option("--goals", "-g", help="Robot goal counts [1 and 4].")
@@ -318,6 +323,9 @@ def bench(
     """
     from ferl.experiments.benchmark import benchmark_gridworld, benchmark_robot
 
+    if task is BenchTask.frozenlake:
+        _bench_frozen_lake(episodes or 3000, seed)
+        return
     cases = []
     if task in (BenchTask.gridworld, BenchTask.all):
         cases.append(("digit floor", partial(benchmark_gridworld, episodes or 3000, seed, dtype=dtype.value)))
@@ -348,6 +356,34 @@ def bench(
                 f"{r['steps_per_second']:,.0f}",
                 f"{r['us_per_step']:.2f}",
             )
+    console.print(table)
+
+
+def _bench_frozen_lake(episodes, seed):
+    """``ferl bench --task frozenlake``: the Python loop of ``SarsaLambda.learn`` on a user's environment."""
+    from ferl.experiments.benchmark import benchmark_frozen_lake
+    from ferl.experiments.config import METHODS
+
+    table = Table(title="SarsaLambda.learn on FrozenLake-v1, one-hot observations (Python loop), one core")
+    columns = (  # env alone: random actions, no learner
+        "method",
+        "steps",
+        "steps/s",
+        "env us/step",
+        "ferl us/step",
+        "ferl steps/s",
+        "env alone steps/s",
+    )
+    for col in columns:
+        table.add_column(col, justify="right")
+    for method in METHODS:
+        r = benchmark_frozen_lake(method, episodes, seed)
+        env_us = 1e6 * r["env_seconds"] / r["steps"]
+        table.add_row(
+            method, f"{r['steps']:,}", f"{r['steps_per_second']:,.0f}", f"{env_us:.2f}",
+            f"{r['agent_us_per_step']:.2f}", f"{r['agent_steps_per_second']:,.0f}",
+            f"{r['env_alone_steps_per_second']:,.0f}",
+        )  # fmt: skip
     console.print(table)
 
 

@@ -148,3 +148,30 @@ def test_profile_engine_copies_the_compiled_engine_and_disassembles_it(tmp_path,
     out = capsys.readouterr().out
     assert "40 samples, 30 (75.0 %) in compiled code" in out
     assert f"100.0 %  {hot:#x}-{hot:#x}  in run_digit_floor (float" in out
+
+
+def test_the_user_env_benchmark_splits_the_time_between_environment_and_ferl(tmp_path):
+    sys.path.insert(0, str(BENCHMARKS))
+    try:
+        import bench_user_env  # noqa: PLC0415
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    out = tmp_path / "user.json"
+    bench_user_env.main(["--rounds", "2", "--episodes", "20", "--json", str(out)])
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["method"] for r in rows] == ["scaled-ferl", "ferl", "nnrl"]
+    for row in rows:
+        assert row["ferl_us_per_step_best"] <= row["ferl_us_per_step_median"]
+        for r in row["rounds"]:
+            assert r["steps"] >= 20 and 0 < r["env_seconds"] < r["seconds"]
+            assert r["env_seconds"] + r["agent_seconds"] == pytest.approx(r["seconds"])
+
+
+def test_ferl_bench_frozenlake():
+    from typer.testing import CliRunner  # noqa: PLC0415
+
+    from ferl.cli import app  # noqa: PLC0415
+
+    result = CliRunner().invoke(app, ["bench", "--task", "frozenlake", "--episodes", "10"])
+    assert result.exit_code == 0, result.output
+    assert "FrozenLake" in result.output and "nnrl" in result.output  # the last row

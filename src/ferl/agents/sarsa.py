@@ -391,7 +391,9 @@ class SarsaLambda:
         generator (``ferl.compiled.machine_code``), with their buffers; built again only when an array or the
         generator was replaced."""
         args = self._args()
-        owned = (*args[1:4], args[5], self.rng, self._work, self._q)
+        owned = (args[1], args[5], self.rng, self._work, self._q)  # head, traces, generator, scratch
+        if args[0] == FREE_ENERGY:  # b_action, b_hidden (the net's are empty arrays made by each call)
+            owned += args[2:4]
         if self._calls is not None and all(a is b for a, b in zip(self._calls[0], owned, strict=True)):
             return self._calls[1]
         n = self.approximator.n_inputs
@@ -404,6 +406,7 @@ class SarsaLambda:
             machine_code(loop_select, (*args, idx, val, 0, 1.0, rng, self._work, self._q)),
             machine_code(loop_step, (*args, idx, val, 0, 0, 0.0, False, dense, nidx, nval, 0, *end)),
             machine_code(dense_to_sparse, (dense, idx, val)),
+            machine_code(tr_.fold, (args[5], True)),
             rng,
             buffers,
             dense,
@@ -438,7 +441,7 @@ class SarsaLambda:
         episode = self.episodes_done
         tau = self.temperature(episode)
         n_inputs, n_actions = self.approximator.n_inputs, self.approximator.n_actions
-        select, step, to_sparse, rng, buffers, dense = self._compiled_calls()
+        select, step, to_sparse, fold, rng, buffers, dense = self._compiled_calls()
         sparse = getattr(env.unwrapped, "sparse_observation", None) if keeps_observations(env) else None
         (idx, val), (nidx, nval) = buffers
         gamma, lam, alpha, work, q = self.gamma, self.lam, self.alpha, self._work, self._q
@@ -486,7 +489,7 @@ class SarsaLambda:
                     raise DivergedError(episode)
                 idx, val, nidx, nval, nnz, action = nidx, nval, idx, val, nnnz, next_action
         finally:
-            tr_.fold(self.traces, True)
+            fold(self.traces, True)
         self.episodes_done += 1
         return {"episode": episode, "reward": total, "steps": steps, "tau": tau}
 
