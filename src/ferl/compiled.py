@@ -8,6 +8,10 @@ calls, silently. :class:`PackageCache` stamps every cache entry of ferl with one
 that can hold compiled code (:func:`source_stamp`), so any change to them recompiles every kernel once. The
 cache files stay where Numba puts them (``__pycache__`` beside the source, ``NUMBA_CACHE_DIR`` when set, or
 Numba's user-wide directory when the package folder is read-only).
+
+**Calling a kernel from a Python loop.** :func:`machine_code` gives a kernel's compiled function without
+Numba's per-call type dispatch, and :func:`generator_handle` passes a ``numpy.random.Generator`` as the
+addresses of its bit generator, which convert cheaply; ``SarsaLambda.learn`` calls its step through both.
 """
 
 from __future__ import annotations

@@ -46,7 +46,9 @@ def neutral_step_limit(env):
         if type(wrapper) not in NEUTRAL_WRAPPERS:
             return False, wrapper
         if type(wrapper) is TimeLimit:
-            steps = int(wrapper._max_episode_steps)
+            steps = getattr(wrapper, "_max_episode_steps", None)  # gymnasium's name for it since 0.26
+            if not isinstance(steps, int):
+                return False, wrapper  # a TimeLimit whose limit ferl cannot read: the Python loop obeys it
             limit = steps if limit is None else min(limit, steps)
     return True, limit
 
