@@ -147,3 +147,23 @@ def test_on_compile_is_called_once_on_a_compile_and_not_on_a_cache_load(tmp_path
 
     assert run() == ["compiling"]  # not in the cache yet: compiled
     assert run() == []  # loaded from the cache
+
+
+@compiled.kernel
+def _draws(rng, out):
+    for i in range(out.shape[0]):
+        out[i] = compiled.generator_from(rng).random()
+
+
+def test_a_generator_handle_draws_the_generators_own_numbers():
+    import numpy as np
+
+    rng, twin = np.random.default_rng(7), np.random.default_rng(7)
+    handle = compiled.generator_handle(rng)
+    out = np.zeros(5)
+    draws = compiled.machine_code(_draws, (handle, out))
+    draws(handle, out)
+    np.testing.assert_array_equal(out, twin.random(5))
+    assert rng.random() == twin.random()  # the generator itself moved on by the five draws
+    _draws(rng, out)  # the kernel also takes the generator itself
+    np.testing.assert_array_equal(out, twin.random(5))

@@ -368,17 +368,24 @@ def train_robot(
 class BenchTask(enum.StrEnum):
     gridworld = "gridworld"
     robot = "robot"
+    frozenlake = "frozenlake"
     all = "all"
 
 
 @app.command()
 def bench(
     task: Annotated[
-        BenchTask, typer.Option(help="Which task to time ('all': digit floor, robot 1 and 4 goals).")
+        BenchTask,
+        typer.Option(
+            help="Which task to time ('all': digit floor, robot 1 and 4 goals; 'frozenlake': the Python loop "
+            "on a user's environment, FrozenLake-v1 with one-hot observations)."
+        ),
     ] = (BenchTask.all),
     episodes: Annotated[
         int | None,
-        typer.Option(min=1, help="Episodes per method.", show_default="3000 digit floor, 20 robot"),
+        typer.Option(
+            min=1, help="Episodes per method.", show_default="3000 digit floor, 20 robot, 3000 frozenlake"
+        ),
     ] = None,
     goals: Annotated[
         list[int] | None,
@@ -394,6 +401,9 @@ def bench(
     """
     from ferl.experiments.benchmark import benchmark_gridworld, benchmark_robot
 
+    if task is BenchTask.frozenlake:
+        _bench_frozen_lake(episodes or 3000, seed)
+        return
     cases = []
     if task in (BenchTask.gridworld, BenchTask.all):
         cases.append(("digit floor", partial(benchmark_gridworld, episodes or 3000, seed, dtype=dtype.value)))
@@ -424,6 +434,34 @@ def bench(
                 f"{r['steps_per_second']:,.0f}",
                 f"{r['us_per_step']:.2f}",
             )
+    console.print(table)
+
+
+def _bench_frozen_lake(episodes, seed):
+    """``ferl bench --task frozenlake``: the Python loop of ``SarsaLambda.learn`` on a user's environment."""
+    from ferl.experiments.benchmark import benchmark_frozen_lake
+    from ferl.experiments.config import METHODS
+
+    table = Table(title="SarsaLambda.learn on FrozenLake-v1, one-hot observations (Python loop), one core")
+    columns = (  # env alone: random actions, no learner
+        "method",
+        "steps",
+        "steps/s",
+        "env us/step",
+        "ferl us/step",
+        "ferl steps/s",
+        "env alone steps/s",
+    )
+    for col in columns:
+        table.add_column(col, justify="right")
+    for method in METHODS:
+        r = benchmark_frozen_lake(method, episodes, seed)
+        env_us = 1e6 * r["env_seconds"] / r["steps"]
+        table.add_row(
+            method, f"{r['steps']:,}", f"{r['steps_per_second']:,.0f}", f"{env_us:.2f}",
+            f"{r['agent_us_per_step']:.2f}", f"{r['agent_steps_per_second']:,.0f}",
+            f"{r['env_alone_steps_per_second']:,.0f}",
+        )  # fmt: skip
     console.print(table)
 
 
@@ -856,6 +894,63 @@ def animate(
     )
     _say(f"animation written: {outcome['path']}")
     _say(f"episode from {where} to goal {goal_name}: {result}")
+
+
+# --- ferl evaluate ----------------------------------------------------------------------------------
+
+
+def _fmt_steps(value):
+    return "-" if value is None or value != value else f"{value:.1f}"
+
+
+@app.command()
+def evaluate(
+    run_dir: Annotated[Path, typer.Argument(help="A finished run directory (with run.json).")],
+    episodes: Annotated[int, typer.Option(min=0, help="Episodes to play with the learned policy.")] = 100,
+    greedy: Annotated[
+        bool, typer.Option("--greedy", help="Play argmax Q (ties: lowest action), not the final softmax.")
+    ] = False,
+    seed: Annotated[int, typer.Option(help="Seed of the softmax draws (robot: also of the starts).")] = 0,
+):
+    """Play a learned run's policy without learning: its success criterion, steps to the goal and, for the
+    robot, every start area and goal pair."""
+    from ferl.analysis.evaluate import evaluate_run
+    from ferl.experiments import results
+
+    if not run_dir.is_dir():
+        fail(f"{run_dir}: no such run directory")
+    if not (run_dir / results.RUN_FILE).is_file():
+        fail(f"{run_dir}: not a finished run (no {results.RUN_FILE})")
+    try:
+        ev = evaluate_run(run_dir, episodes, greedy=greedy, seed=seed)
+    except (ValueError, OSError, KeyError, TypeError) as exc:
+        fail(f"{run_dir}: cannot evaluate the run: {exc}")
+    table = Table(title=f"evaluation of {escape(str(run_dir))}", show_header=False)
+    policy = "greedy (argmax Q)" if ev.tau == 0.0 else f"softmax at the final temperature tau = {ev.tau:.4g}"
+    rows = [("policy", policy), ("episodes played", str(len(ev.episodes["steps"])))]
+    rows.append(("reached the goal", f"{ev.reached_fraction:.1%}" if len(ev.episodes["steps"]) else "-"))
+    rows.append(("mean steps to the goal (episodes that reached it)", _fmt_steps(ev.mean_steps_to_goal)))
+    if ev.task == "gridworld":
+        rows.append(("success (greedy optimal for all 160 images)", str(ev.success)))
+        rows.append(("greedy optimal fraction", f"{ev.greedy_optimal_fraction:.3f}"))
+    else:
+        solved = sum(p["from_centre_reached"] for p in ev.pairs)
+        rows.append(("success (every pair reached from its area centre)", str(ev.success)))
+        rows.append(("pairs reached from the area centres", f"{solved} of {len(ev.pairs)}"))
+    for key, value in rows:
+        table.add_row(key, value)
+    console.print(table)
+    if ev.pairs:
+        pairs = Table(title="start area -> goal")
+        for col in ("pair", "from centre", "steps", "episodes", "reached", "mean steps"):
+            pairs.add_column(col, justify="right")
+        for p in ev.pairs:
+            centre = "reached" if p["from_centre_reached"] else "not reached"
+            pairs.add_row(
+                p["pair"], centre, str(p["from_centre_steps"]),
+                str(p["episodes"]), str(p["reached"]), _fmt_steps(p["mean_steps_reached"]),
+            )  # fmt: skip
+        console.print(pairs)
 
 
 def main():

@@ -379,6 +379,20 @@ def test_act_returns_valid_action_and_follows_softmax():
         agent.act(np.zeros(N + 1))
 
 
+def test_act_at_tau_zero_is_greedy_with_ties_to_the_lowest_action():
+    approx = FreeEnergyQ(N, A, K, seed=3)
+    approx.params["U"][:] = [[-0.5] * K, [0.5] * K, [0.5] * K]  # actions 1 and 2 tie
+    agent = SarsaLambda(approx, alpha=0.1, gamma=0.9, lam=0.5, tau0=1.0, tauk=0.0, seed=0)
+    s = np.zeros(N)
+    s[:3] = 1
+    state = agent.rng.bit_generator.state
+    assert {agent.act(s, tau=0) for _ in range(20)} == {1}
+    assert agent.rng.bit_generator.state == state  # the greedy action draws nothing
+    for bad in (-0.1, float("nan"), float("inf"), "0"):
+        with pytest.raises(ValueError, match="tau"):
+            agent.act(s, tau=bad)
+
+
 # ------------------------------------------------------------------------------------------ validation
 
 
@@ -466,3 +480,15 @@ def test_nan_in_one_action_row_raises_diverged():
     agent = SarsaLambda(approx, alpha=0.28, seed=0, **HYPER)
     with pytest.raises(DivergedError):
         agent.learn(env, 3, seed=0)
+
+
+def test_a_replaced_random_generator_is_the_one_learn_draws_from(make_toy_env):
+    hyper = {"alpha": 0.1, "gamma": 0.9, "lam": 0.8, "tau0": 1.0, "tauk": 0.0}
+    agent = SarsaLambda(FreeEnergyQ(N, A, K, seed=0), seed=1, **hyper)
+    env = make_toy_env()
+    agent.learn(env, 2, seed=0)
+    old, agent.rng = agent.rng, np.random.default_rng(2)
+    old_state, new_state = old.bit_generator.state, agent.rng.bit_generator.state
+    agent.learn(env, 2)
+    assert old.bit_generator.state == old_state
+    assert agent.rng.bit_generator.state != new_state
