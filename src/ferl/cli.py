@@ -583,7 +583,7 @@ def _execute_sweep(configs, out, jobs, backend, address, progress):
     return outcome
 
 
-def _write_report(out):
+def _write_report(out, notes=None):
     """Call ferl.analysis.report.write_report(out); a clear message if that module is not installed."""
     from ferl.experiments.sweep import finished_runs, unfinished_runs, write_summary
 
@@ -608,7 +608,7 @@ def _write_report(out):
         )
         return None
     try:
-        written = write_report(out)
+        written = write_report(out, notes=notes) if notes is not None else write_report(out)
     except (ValueError, OSError) as exc:
         fail(f"report: {exc}")
     if isinstance(written, dict):
@@ -755,9 +755,18 @@ def reproduce_robot(
 
 
 @app.command()
-def report(directory: Annotated[Path, typer.Argument(help="A sweep directory (with runs/).")]):
+def report(
+    directory: Annotated[Path, typer.Argument(help="A sweep directory (with runs/).")],
+    notes: Annotated[
+        Path | None,
+        typer.Option(
+            help="A Markdown file of notes (machine, commit, duration) shown after the report's overview.",
+            show_default="none",
+        ),
+    ] = None,
+):
     """Write the report (figures, tables) of a finished or partial sweep directory."""
-    _write_report(directory)
+    _write_report(directory, notes)
 
 
 # --- ferl animate -----------------------------------------------------------------------------------

@@ -335,3 +335,17 @@ def test_run_properties(sweep):
     assert run.schedule == pv.ROBOT_SCHEDULES.value["nnrl"]
     assert len(run.episodes["steps"]) == ROBOT_EPISODES == run.n_episodes
     np.testing.assert_array_equal(run.column("steps"), robot_steps("nnrl", 3, 1))
+
+
+def test_report_has_a_compute_table_and_optional_notes(sweep, tmp_path):
+    out, files = sweep
+    md = files["markdown"].read_text()
+    assert "Compute: learning time summed over runs" in md
+    notes = tmp_path / "notes.md"
+    notes.write_text("Run on a 2-core test machine.\n\nTook 3 hours.\n")
+    with_notes = write_report(out, notes=notes)["markdown"].read_text()
+    assert "## Notes on this study" in with_notes and "Took 3 hours." in with_notes
+    assert with_notes.index("Notes on this study") < with_notes.index("Figure 4")
+    with pytest.raises(ValueError, match="notes file"):
+        write_report(out, notes=tmp_path / "missing.md")
+    write_report(out)  # the module's other tests read the report without notes

@@ -132,7 +132,42 @@ def overview_section(runs, problems):
         f"The paper has {pv.GRID_RUNS.value} gridworld runs per method and schedule (3 x 9 schedules) "
         f"and {pv.ROBOT_RUNS.value} robot runs per method and goal setting."
     )
-    return section("Runs in this report", text, tables=[table])
+    return section("Runs in this report", text, tables=[table, compute_table(runs)])
+
+
+def compute_table(runs):
+    """Per task and method: the learning time and steps of the runs, and the CPUs they ran on."""
+    rows = []
+    for task, method in sorted({(r.task, r.method) for r in runs}):
+        members = [r for r in runs if (r.task, r.method) == (task, method)]
+        wall = sum(float(r.summary.get("wall_seconds") or 0.0) for r in members)
+        steps = sum(int(r.summary.get("total_steps") or 0) for r in members)
+        cpus = sorted({str((r.summary.get("provenance") or {}).get("cpu", "not recorded")) for r in members})
+        rows.append(
+            [
+                task,
+                pv.METHOD_LABELS.get(method, method),
+                f"{wall / 3600:.2f} h",
+                f"{steps:,}",
+                f"{steps / wall:,.0f}" if wall > 0 else "-",
+                "; ".join(cpus),
+            ]
+        )
+    return {
+        "caption": "Compute: learning time summed over runs (one core each), steps, CPU",
+        "headers": ["task", "method", "learning time", "steps", "steps/s", "CPU (run.json provenance)"],
+        "rows": rows,
+    }
+
+
+def notes_section(path):
+    """The paragraphs of the Markdown file ``path`` as a report section."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"notes file {path}: cannot read ({exc})") from None
+    paragraphs = [p.strip() for p in text.split("\n\n") if p.strip()]
+    return section("Notes on this study", paragraphs)
 
 
 def build_sections(runs, figure_dir=None):
@@ -283,11 +318,13 @@ def to_html(sections, title=TITLE):
     return "\n".join(out)
 
 
-def write_report(out_dir) -> dict[str, Path]:
+def write_report(out_dir, notes=None) -> dict[str, Path]:
     """Write ``OUT/report/`` from the finished runs of ``out_dir``; return the files written by name.
 
     Names: ``markdown``, ``html`` and ``figure4`` .. ``figure9`` for the figures that could be drawn.
-    Raises ``ValueError`` when ``out_dir`` holds no finished run.
+    ``notes``: a Markdown file whose paragraphs become a section "Notes on this study" after the overview
+    (how long the study took, on what machine, at which commit). Raises ``ValueError`` when ``out_dir``
+    holds no finished run or the notes cannot be read.
     """
     out_dir = Path(out_dir)
     runs, problems = load_runs(out_dir)
@@ -298,6 +335,7 @@ def write_report(out_dir) -> dict[str, Path]:
     body = build_sections(runs, report_dir)
     sections = [
         overview_section(runs, problems),
+        *([notes_section(notes)] if notes is not None else []),
         *body,
         differences_section(runs, body),
         paper_values_section(),
