@@ -28,6 +28,7 @@ from ferl.analysis.report_parts import (
     lengths,
     ordered_methods,
     pct,
+    save_figure,
     section,
 )
 
@@ -187,7 +188,7 @@ def plot_figure4(runs, path, block=100):
             frameon=False,
         )
         fig.suptitle("Figure 4: digit floor learning curves (mean over runs, shaded ±1 std)")
-        fig.savefig(path, dpi=DPI)
+        save_figure(fig, path, DPI)
     return path
 
 

@@ -16,7 +16,16 @@ from matplotlib.figure import Figure
 
 from ferl.analysis import paper_values as pv
 from ferl.analysis.figure4 import schedule_label
-from ferl.analysis.report_parts import DPI, STYLE, comparison, comparison_table, grid_runs, group, section
+from ferl.analysis.report_parts import (
+    DPI,
+    STYLE,
+    comparison,
+    comparison_table,
+    grid_runs,
+    group,
+    save_figure,
+    section,
+)
 from ferl.envs.digit_floor import GOAL_DIGIT, N_ACTIONS, OPTIMAL_ACTION, STEPS_TO_GOAL, neighbour
 
 #: "almost perfect Q-values for the optimal actions": largest error of a state's mean Q below this.
@@ -121,7 +130,7 @@ def plot_figure5(panels, gamma, path):
         fig.legend(handles, labels, loc="outside lower center", ncol=5 if wide else 2, frameon=False)
         title = "Figure 5: learned Q-values, mean ± std over images and runs; dashed: optimal values"
         fig.suptitle(title if wide else title.replace("; ", ";\n"))
-        fig.savefig(path, dpi=DPI)
+        save_figure(fig, path, DPI)
     return path
 
 

@@ -12,7 +12,16 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ferl.analysis import paper_values as pv
-from ferl.analysis.report_parts import DPI, STYLE, comparison, comparison_table, grid_runs, label, section
+from ferl.analysis.report_parts import (
+    DPI,
+    STYLE,
+    comparison,
+    comparison_table,
+    grid_runs,
+    label,
+    save_figure,
+    section,
+)
 from ferl.envs.digit_floor import OPTIMAL_ACTION
 
 #: A hidden node is silent when its largest activation over all 160 images is below this.
@@ -103,7 +112,7 @@ def plot_figure6(panels, path):
             ax.set_title(title, pad=18)
         fig.colorbar(im, ax=list(axes), label="activation h_k(s, a*)", shrink=0.9)
         fig.suptitle("Figure 6: hidden activations after successful learning")
-        fig.savefig(path, dpi=DPI)
+        save_figure(fig, path, DPI)
     return path
 
 

@@ -35,6 +35,7 @@ from ferl.analysis.report_parts import (
     n_goals,
     ordered_methods,
     robot_runs,
+    save_figure,
     section,
 )
 
@@ -117,7 +118,7 @@ def panel_grid(n):
 def plot_figure7(groups, finals, path, block=100):
     """Draw Figure 7 (:func:`draw_figure7`) into the PNG ``path``; returns ``path``."""
     with matplotlib.rc_context(STYLE):
-        draw_figure7(groups, finals, block).savefig(path, dpi=DPI)
+        save_figure(draw_figure7(groups, finals, block), path, DPI)
     return path
 
 

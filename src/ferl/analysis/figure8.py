@@ -37,6 +37,7 @@ from ferl.analysis.report_parts import (
     n_goals,
     pct,
     robot_runs,
+    save_figure,
     section,
 )
 from ferl.envs.robot_world import ACTIONS, CORNERS, RobotWorldConfig, build_world
@@ -328,7 +329,7 @@ def plot_figure8(panels, path):
         labels += ["start (arrow: heading)", "goal reached", "end, goal not reached"]
         fig.legend(handles, labels, loc="outside lower center", ncol=4, frameon=False)
         fig.suptitle("Figure 8: learned paths S->NE and N->SW, coloured by the action taken")
-        fig.savefig(path, dpi=DPI)
+        save_figure(fig, path, DPI)
     return path
 
 

@@ -39,7 +39,7 @@ from ferl.analysis.figure8 import (
     no_trajectories,
     run_caption,
 )
-from ferl.analysis.report_parts import DPI, STYLE, comparison, comparison_table, label, section
+from ferl.analysis.report_parts import DPI, STYLE, comparison, comparison_table, label, save_figure, section
 from ferl.envs.robot_world import ACTIONS
 
 #: A node is active when it is not silent and its activation varies along the paths.
@@ -158,7 +158,7 @@ def plot_figure9(panels, path):
         handles = [matplotlib.lines.Line2D([], [], color=c, lw=6) for c in ACTION_COLORS]
         fig.legend(handles, ACTIONS, loc="outside lower center", ncol=5, frameon=False)
         fig.suptitle("Figure 9: hidden activations along the learned paths, actions beneath")
-        fig.savefig(path, dpi=DPI)
+        save_figure(fig, path, DPI)
     return path
 
 

@@ -103,3 +103,11 @@ def episode_axis(ax):
     ax.xaxis.set_major_formatter(
         matplotlib.ticker.FuncFormatter(lambda x, _: f"{x / 1000:g}k" if abs(x) >= 1000 else f"{x:g}")
     )
+
+
+def save_figure(fig, path, dpi):
+    """``fig.savefig`` through :func:`ferl.atomic.atomic_path`: a report never shows half a PNG."""
+    from ferl.atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi)
