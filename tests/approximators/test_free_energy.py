@@ -153,6 +153,31 @@ def test_initialisation_variances():
         assert arr.dtype == np.float64
 
 
+@pytest.mark.parametrize("cls", [FreeEnergyQ, NeuralNetQ])
+def test_weight_init_std_reads_the_paper_either_way(cls):
+    """Default: the paper's 0.001 as a variance, drawn exactly as before the parameter existed (the same
+    numbers: rng.normal(0, sqrt(0.001))); weight_init_std=0.001 reads it as the standard deviation, from
+    the same draws (so W scales by exactly that ratio) and leaves the other parameters as they were."""
+    default = cls(784, 4, 20, seed=3)
+    expected = np.random.default_rng(3).normal(0.0, math.sqrt(0.001), (784, 20))
+    np.testing.assert_array_equal(default.params["W"], expected)
+    np.testing.assert_array_equal(
+        cls(784, 4, 20, seed=3, weight_init_std=math.sqrt(0.001)).params["W"], expected
+    )
+    narrow = cls(784, 4, 20, seed=3, weight_init_std=0.001)
+    np.testing.assert_allclose(narrow.params["W"], expected * (0.001 / math.sqrt(0.001)), rtol=1e-12)
+    assert narrow.params["W"].std() == pytest.approx(0.001, rel=0.05)
+    for name in default.params.keys() - {"W"}:
+        np.testing.assert_array_equal(narrow.params[name], default.params[name], err_msg=name)
+
+
+@pytest.mark.parametrize("cls", [FreeEnergyQ, NeuralNetQ])
+@pytest.mark.parametrize("value", [-0.001, "0.001", True, math.nan])
+def test_weight_init_std_is_checked(cls, value):
+    with pytest.raises(ValueError, match="weight_init_std must be a number >= 0"):
+        cls(N, A, K, seed=0, weight_init_std=value)
+
+
 def test_bias_init_std():
     m = FreeEnergyQ(784, 500, n_hidden=20, seed=0, bias_init_std=0.5)
     allb = np.concatenate([m.params["b_state"], m.params["b_action"], m.params["b_hidden"]])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import zipfile
 from pathlib import Path
@@ -32,6 +33,11 @@ def as_sparse(state, n_inputs):
         raise ValueError("state contains NaN or infinite values")
     idx = np.flatnonzero(s)
     return idx.astype(np.int64), s[idx]
+
+
+#: The standard deviation of the initial input weights W: section 3's "variance equal to 0.001" read as a
+#: variance, std sqrt(0.001) ~ 0.0316 (``weight_init_std=0.001`` is the other reading, 0.001 as the std).
+PAPER_WEIGHT_INIT_STD = math.sqrt(0.001)
 
 
 def check_positive_int(name, value):

@@ -24,7 +24,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic, overload
 
-from ferl.approximators.base import ActionValueFunction, Seed, State, as_sparse
+from ferl.approximators.base import PAPER_WEIGHT_INIT_STD, ActionValueFunction, Seed, State, as_sparse
 from ferl.compiled import kernel
 
 
@@ -199,10 +199,13 @@ class FreeEnergyQ(ActionValueFunction):
         The scaling factor Z. 1 is plain FERL; ``"sqrt_inputs"`` is the paper's scaled FERL, Z = sqrt(N_s).
     seed : int or numpy Generator, optional
         Initialisation as in section 3: W ~ N(0, 0.001) and U ~ N(0, 1) (variances, not standard
-        deviations). The paper does not say how the biases b_i, b_j, b_k start; they start at 0 here
-        (``bias_init_std`` > 0 draws them from N(0, bias_init_std^2) instead).
+        deviations; see ``weight_init_std``). The paper does not say how the biases b_i, b_j, b_k start;
+        they start at 0 here (``bias_init_std`` > 0 draws them from N(0, bias_init_std^2) instead).
     bias_init_std : float, default 0.0
         Standard deviation of the Gaussian the three bias vectors are drawn from; 0 means all zeros.
+    weight_init_std : float, default sqrt(0.001)
+        Standard deviation of the initial W. The default reads section 3's "variance equal to 0.001" as
+        a variance; 0.001 is the reading of 0.001 as the standard deviation (docs/decisions.md).
 
     ``params`` holds the live arrays ``W`` (N_s x K), ``U`` (N_a x K), ``b_state`` (N_s), ``b_action`` (N_a)
     and ``b_hidden`` (K); the learner updates them in place.
@@ -218,13 +221,15 @@ class FreeEnergyQ(ActionValueFunction):
         scale: float | Literal["sqrt_inputs"] = 1.0,
         seed: Seed = None,
         bias_init_std: float = 0.0,
+        weight_init_std: float = PAPER_WEIGHT_INIT_STD,
     ) -> None:
         super().__init__(n_inputs, n_actions, n_hidden, seed)
         self.scale = self._resolve_scale(scale, n_inputs)
         bias_init_std = self._check_nonnegative("bias_init_std", bias_init_std)
+        weight_init_std = self._check_nonnegative("weight_init_std", weight_init_std)
         rng = self._init_rng
         self.params = {
-            "W": rng.normal(0.0, math.sqrt(0.001), (n_inputs, n_hidden)),
+            "W": rng.normal(0.0, weight_init_std, (n_inputs, n_hidden)),
             "U": rng.normal(0.0, 1.0, (n_actions, n_hidden)),
             "b_state": rng.normal(0.0, bias_init_std, n_inputs) if bias_init_std else np.zeros(n_inputs),
             "b_action": rng.normal(0.0, bias_init_std, n_actions) if bias_init_std else np.zeros(n_actions),

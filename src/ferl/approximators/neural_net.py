@@ -8,11 +8,9 @@ Hidden nodes ``delta_k = sigma(sum_i w_ik s_i)`` (no biases, as in the paper's t
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from ferl.approximators.base import ActionValueFunction, Seed, State, as_sparse
+from ferl.approximators.base import PAPER_WEIGHT_INIT_STD, ActionValueFunction, Seed, State, as_sparse
 from ferl.approximators.free_energy import sigmoid
 from ferl.compiled import kernel
 
@@ -49,19 +47,29 @@ class NeuralNetQ(ActionValueFunction):
     n_inputs, n_actions, n_hidden : int
         State nodes, Q outputs and sigmoid hidden nodes (K = 20 in the paper).
     seed : int or numpy Generator, optional
-        Initialisation as in section 3: input weights ``W`` ~ N(0, 0.001), output weights ``V`` ~ N(0, 1)
-        (variances).
+        Initialisation as in section 3 ("for all three methods"): input weights ``W`` ~ N(0, 0.001), output
+        weights ``V`` ~ N(0, 1) (variances; see ``weight_init_std``).
+    weight_init_std : float, default sqrt(0.001)
+        Standard deviation of the initial W: 0.001 read as a variance (default) or, with 0.001, as the std.
 
     ``params`` holds the live arrays ``W`` (n_inputs x n_hidden) and ``V`` (n_hidden x n_actions).
     """
 
     kind = 1  # the kernel switch of ferl.agents.sarsa
 
-    def __init__(self, n_inputs: int, n_actions: int, n_hidden: int = 20, seed: Seed = None) -> None:
+    def __init__(
+        self,
+        n_inputs: int,
+        n_actions: int,
+        n_hidden: int = 20,
+        seed: Seed = None,
+        weight_init_std: float = PAPER_WEIGHT_INIT_STD,
+    ) -> None:
         super().__init__(n_inputs, n_actions, n_hidden, seed)
+        weight_init_std = self._check_nonnegative("weight_init_std", weight_init_std)
         rng = self._init_rng
         self.params = {
-            "W": rng.normal(0.0, math.sqrt(0.001), (n_inputs, n_hidden)),
+            "W": rng.normal(0.0, weight_init_std, (n_inputs, n_hidden)),
             "V": rng.normal(0.0, 1.0, (n_hidden, n_actions)),
         }
 
