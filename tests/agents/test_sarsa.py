@@ -4,7 +4,10 @@ The oracle below is written from the paper, not from the library: dense trace ar
 e <- gamma*lambda*e + grad Q(s_t, a_t) at the current parameters, delta = r + gamma*Q_t(s', a') - Q_t(s, a)
 with both values at the current parameters (0 bootstrap at a terminal state, bootstrap at a truncation),
 traces reset at the start of each episode, and the softmax action of eq. 13 drawn with one ``rng.random()``
-by inverse CDF over the actions in index order. The library's compiled step keeps lazy traces
+by inverse CDF over the actions in index order. With ``traces="replacing"`` it applies Singh & Sutton's
+(1996) rule as ``ferl.agents.traces`` defines it: e <- grad for every parameter whose input node is on (the
+rows of active state nodes, the taken action's row or column, the hidden biases on the bias node), decay
+elsewhere. The library's compiled step keeps lazy traces
 (``ferl.agents.traces``); it must reproduce the oracle's actions exactly and its parameters to 1e-10.
 
 Also here: the softmax sampler, the temperature schedule (eq. 14), argument validation and divergence.
@@ -37,9 +40,9 @@ def _sigmoid(z):
 class DenseSarsa:
     """Gradient-descent Sarsa(lambda) with dense traces, exactly as in section 2.1-2.3 of the paper."""
 
-    def __init__(self, kind, params, scale, *, alpha, gamma, lam, tau0, tauk, seed):
-        assert kind in ("fe", "nn")
-        self.kind = kind
+    def __init__(self, kind, params, scale, *, alpha, gamma, lam, tau0, tauk, seed, traces="accumulating"):
+        assert kind in ("fe", "nn") and traces in ("accumulating", "replacing")
+        self.kind, self.traces = kind, traces
         self.params = {k: np.array(v, dtype=np.float64, copy=True) for k, v in params.items()}
         self.scale = float(scale)
         self.alpha, self.gamma, self.lam, self.tau0, self.tauk = alpha, gamma, lam, tau0, tauk
@@ -75,6 +78,21 @@ class DenseSarsa:
         g_v[:, a] = d
         return {"W": np.outer(s, d * (1.0 - d) * p["V"][:, a]), "V": g_v}
 
+    def input_on(self, s, a):
+        """Per parameter, whether its input node is on at (s, a): where replacing traces are replaced."""
+        p = self.params
+        rows = np.broadcast_to((s != 0)[:, None], p["W"].shape)
+        if self.kind == "fe":
+            on_a = np.arange(p["U"].shape[0]) == a
+            return {
+                "W": rows,
+                "U": np.broadcast_to(on_a[:, None], p["U"].shape),
+                "b_state": s != 0,
+                "b_action": on_a,
+                "b_hidden": np.ones(p["b_hidden"].shape, dtype=bool),  # the always-on bias node
+            }
+        return {"W": rows, "V": np.broadcast_to(np.arange(p["V"].shape[1]) == a, p["V"].shape)}
+
     def select(self, s, tau):
         """Eq. 13 with one uniform draw: the first action whose cumulative weight exceeds u * total."""
         q = self.q_all(s)
@@ -104,8 +122,12 @@ class DenseSarsa:
                 a2 = self.select(s2, tau)
                 q_next = self.q_all(s2)[a2]
             delta = r + self.gamma * q_next - q_sa  # eq. 2 / 8
+            on = self.input_on(s, a)
             for k in self.params:
-                e[k] = self.gamma * self.lam * e[k] + g[k]  # eq. 3 / 9
+                if self.traces == "replacing":  # Singh & Sutton (1996)
+                    e[k] = np.where(on[k], g[k], self.gamma * self.lam * e[k])
+                else:
+                    e[k] = self.gamma * self.lam * e[k] + g[k]  # eq. 3 / 9
                 self.params[k] = self.params[k] + self.alpha * delta * e[k]  # eq. 1 / 7
             if terminated or truncated:
                 break
@@ -115,10 +137,10 @@ class DenseSarsa:
         return record
 
 
-def make_pair(approx, *, seed=123, **hyper):
+def make_pair(approx, *, seed=123, traces="accumulating", **hyper):
     kind = "fe" if isinstance(approx, FreeEnergyQ) else "nn"
-    oracle = DenseSarsa(kind, approx.params, approx.scale, seed=seed, **hyper)
-    agent = SarsaLambda(approx, seed=seed, **hyper)
+    oracle = DenseSarsa(kind, approx.params, approx.scale, seed=seed, traces=traces, **hyper)
+    agent = SarsaLambda(approx, seed=seed, traces=traces, **hyper)
     return agent, oracle
 
 
@@ -492,3 +514,63 @@ def test_a_replaced_random_generator_is_the_one_learn_draws_from(make_toy_env):
     agent.learn(env, 2)
     assert old.bit_generator.state == old_state
     assert agent.rng.bit_generator.state != new_state
+
+
+# ------------------------------------------------------------------------------------------ replacing traces
+
+
+@pytest.mark.parametrize("real_valued", [False, True], ids=["binary", "real"])
+@pytest.mark.parametrize(("kind", "alpha"), [("fe_plain", 0.05), ("fe_scaled", 0.2), ("nn", 0.1)])
+def test_replacing_traces_oracle_toy_mdp(make_toy_env, kind, alpha, real_valued):
+    agent, oracle = make_pair(toy_approx(kind), alpha=alpha, traces="replacing", **HYPER)
+    assert isinstance(agent.traces, traces_module.ReplacingTraces) and agent.trace_type == "replacing"
+    env_a = make_toy_env(max_steps=60, record=True, real_valued=real_valued)
+    env_o = make_toy_env(max_steps=60, record=True, real_valued=real_valued)
+    assert compare_side_by_side(agent, oracle, env_a, env_o, 40, env_seed=7, max_total_steps=300) >= 100
+
+
+@pytest.mark.parametrize(("gamma", "lam", "max_steps"), [(0.96, 0.99, 700), (0.9, 0.001, 80)])
+@pytest.mark.parametrize("kind", ["fe_scaled", "nn"])
+def test_replacing_traces_oracle_many_folds(make_toy_env, kind, gamma, lam, max_steps):
+    """Replaced rows between folds of the lazy layer (c crosses FOLD_BELOW many times per episode)."""
+    hyper = {"gamma": gamma, "lam": lam, "tau0": 1.0, "tauk": 0.01}
+    agent, oracle = make_pair(toy_approx(kind), alpha=0.01, traces="replacing", **hyper)
+    env_a = make_toy_env(max_steps=max_steps, record=True, terminal=(), real_valued=True)
+    env_o = make_toy_env(max_steps=max_steps, record=True, terminal=(), real_valued=True)
+    assert compare_side_by_side(agent, oracle, env_a, env_o, 2, env_seed=3) == 2 * max_steps
+
+
+@pytest.mark.parametrize("case", list(DIGIT_FLOOR_CASES))
+def test_replacing_traces_oracle_digit_floor(recorder, case):
+    make, alpha = DIGIT_FLOOR_CASES[case]
+    agent, oracle = make_pair(make(), alpha=alpha, seed=11, traces="replacing", **HYPER)
+    env_a = recorder(gym.make("ferl/DigitFloor-v0"))
+    env_o = recorder(gym.make("ferl/DigitFloor-v0"))
+    assert compare_side_by_side(agent, oracle, env_a, env_o, 40, env_seed=5, max_total_steps=300) >= 200
+
+
+def test_replacing_and_accumulating_traces_learn_differently(make_toy_env):
+    """The trace type reaches the kernel: the same seeds give other parameters (and the oracle of the other
+    type disagrees with each)."""
+    learned = {}
+    for traces in traces_module.TRACE_TYPES:
+        agent = SarsaLambda(toy_approx("fe_plain"), alpha=0.05, seed=1, traces=traces, **HYPER)
+        agent.learn(make_toy_env(), 5, seed=2)
+        learned[traces] = agent.approximator.params
+    for name, value in learned["accumulating"].items():
+        assert not np.allclose(value, learned["replacing"][name], rtol=1e-6, atol=1e-9), name
+    agent, _ = make_pair(toy_approx("fe_plain"), alpha=0.05, traces="replacing", **HYPER)
+    _, other = make_pair(toy_approx("fe_plain"), alpha=0.05, traces="accumulating", **HYPER)
+    with pytest.raises(AssertionError):
+        compare_side_by_side(
+            agent, other, make_toy_env(record=True), make_toy_env(record=True), 5, env_seed=7
+        )
+
+
+@pytest.mark.parametrize("traces", ["replace", "", None, "Accumulating"])
+def test_bad_trace_type_is_refused_before_the_weights_move(traces):
+    approx = FreeEnergyQ(N, A, K, seed=0)
+    W = approx.params["W"]
+    with pytest.raises(ValueError, match="traces must be one of accumulating, replacing"):
+        SarsaLambda(approx, alpha=0.1, traces=traces, **HYPER)
+    assert approx.params["W"] is W

@@ -65,6 +65,21 @@ def test_engine_equals_learn(case):
     assert not np.array_equal(engine_agent.approximator.params["W"], initial["W"])  # it learned
 
 
+@pytest.mark.parametrize("case", list(CASES))
+def test_engine_equals_learn_with_replacing_traces(case):
+    """Replacing traces (ferl.agents.traces) in both loops: identical episodes and parameters, and not
+    those of accumulating traces."""
+    n = 15
+    engine_agent, python_agent = make_agent(case, traces="replacing"), make_agent(case, traces="replacing")
+    out = run(engine_agent, gym.make("ferl/DigitFloor-v0"), n, seed=21)
+    ref = python_agent.learn(gym.make("ferl/DigitFloor-v0"), n, seed=21)
+    assert_same_records(out, as_arrays(ref))
+    assert_same_params(engine_agent, python_agent)
+    accumulating = make_agent(case)
+    run(accumulating, gym.make("ferl/DigitFloor-v0"), n, seed=21)
+    assert not np.array_equal(accumulating.approximator.params["W"], engine_agent.approximator.params["W"])
+
+
 @pytest.mark.parametrize("case", ["scaled_ferl", "nnrl"])
 def test_engine_equals_learn_with_truncation(case):
     """A short time limit: both loops must stop (and bootstrap) at the same step."""

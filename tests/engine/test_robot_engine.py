@@ -13,7 +13,7 @@ from ferl.experiments.config import resolve_config
 from ferl.experiments.train import train
 
 
-def make_agent(kind, n_goals, seed=0):
+def make_agent(kind, n_goals, seed=0, traces="accumulating"):
     n_inputs = 738 * (5 + n_goals) + 3
     if kind == "nnrl":
         model = NeuralNetQ(n_inputs, 5, 20, seed=seed)
@@ -21,13 +21,18 @@ def make_agent(kind, n_goals, seed=0):
     else:
         model = FreeEnergyQ(n_inputs, 5, 20, scale="sqrt_inputs" if kind == "scaled" else 1.0, seed=seed)
         alpha = 0.01 * model.scale if kind == "scaled" else 0.001
-    return SarsaLambda(model, alpha=alpha, gamma=0.98, lam=0.8, tau0=0.5, tauk=0.01, seed=seed)
+    return SarsaLambda(model, alpha=alpha, gamma=0.98, lam=0.8, tau0=0.5, tauk=0.01, seed=seed, traces=traces)
 
 
-@pytest.mark.parametrize(("kind", "n_goals"), [("scaled", 1), ("plain", 4), ("nnrl", 2)])
-def test_engine_matches_the_gymnasium_loop(kind, n_goals):
-    """Same seeds: the compiled loop and SarsaLambda.learn on the Gymnasium env give the same episodes."""
-    fast, slow = make_agent(kind, n_goals), make_agent(kind, n_goals)
+@pytest.mark.parametrize(
+    ("kind", "n_goals", "traces"),
+    [("scaled", 1, "accumulating"), ("plain", 4, "accumulating"), ("nnrl", 2, "accumulating"),
+     ("scaled", 1, "replacing")],
+)  # fmt: skip
+def test_engine_matches_the_gymnasium_loop(kind, n_goals, traces):
+    """Same seeds: the compiled loop and SarsaLambda.learn on the Gymnasium env give the same episodes
+    (replacing traces too, with the robot's real-valued proximity inputs)."""
+    fast, slow = make_agent(kind, n_goals, traces=traces), make_agent(kind, n_goals, traces=traces)
     env_fast = gym.make("ferl/VisualNavigation-v0", n_goals=n_goals, max_episode_steps=300)
     env_slow = gym.make("ferl/VisualNavigation-v0", n_goals=n_goals, max_episode_steps=300)
     records = run(fast, env_fast, 4, seed=7, chunk=3)

@@ -4,6 +4,7 @@
 
     delta_t = r_t + gamma * Q_t(s_{t+1}, a_{t+1}) - Q_t(s_t, a_t)          (eq. 2 / 8)
     e_t     = gamma * lambda * e_{t-1} + grad_theta Q_t(s_t, a_t)          (eq. 3 / 9, 10, 15)
+              (replacing traces: e_t = grad_theta Q_t(s_t, a_t) where the input node is on, see traces.py)
     theta   = theta + alpha * delta_t * e_t                                 (eq. 1 / 7)
 
 with a_{t+1} drawn from the Boltzmann distribution of eq. 13 at the temperature of eq. 14. Both Q values
@@ -179,7 +180,16 @@ def sarsa_step(
     else:
         tr_.decay(tr, gamma * lam)
     tr_.add_input_gradient(tr, idx, val, nnz)
-    if kind == FREE_ENERGY:
+    if tr_.is_replacing(tr):  # compile-time constant: e <- grad where the input node is on (traces.py)
+        if kind == FREE_ENERGY:
+            for k in range(K):
+                tr.E_head[action, k] = h[k] / scale
+                tr.E_bh[k] = h[k] / scale
+            tr.E_ba[action] = 1.0 / scale
+        else:
+            for k in range(K):
+                tr.E_head[k, action] = h[k]
+    elif kind == FREE_ENERGY:
         for k in range(K):
             tr.E_head[action, k] += h[k] / scale
             tr.E_bh[k] += h[k] / scale
@@ -342,7 +352,7 @@ def _check_rate(name, value, low, high, low_open=False):
 
 
 class SarsaLambda:
-    """Gradient-descent Sarsa(lambda) with accumulating traces and softmax exploration (eq. 1-3, 7-14).
+    """Gradient-descent Sarsa(lambda) with eligibility traces and softmax exploration (eq. 1-3, 7-14).
 
     Parameters
     ----------
@@ -357,6 +367,9 @@ class SarsaLambda:
         episode index.
     seed : int or numpy Generator, optional
         Seed of the action-selection random stream.
+    traces : "accumulating" or "replacing", default "accumulating"
+        The trace type: the paper's accumulating traces (eq. 3/9), or replacing traces (Singh & Sutton
+        1996), whose definition for this learner is in :mod:`ferl.agents.traces`.
 
     Traces are reset at the start of every episode. :meth:`learn` runs on any Gymnasium environment with a
     flat observation vector and a ``Discrete`` action space.
@@ -372,6 +385,7 @@ class SarsaLambda:
         tau0: float,
         tauk: float,
         seed: Seed = None,
+        traces: str = "accumulating",
     ) -> None:
         if not isinstance(approximator, ActionValueFunction):
             raise ValueError(f"approximator must be a FreeEnergyQ or NeuralNetQ, got {approximator!r}")
@@ -383,7 +397,9 @@ class SarsaLambda:
         self.tauk = _check_rate("tauk", tauk, 0.0, math.inf)
         self.rng = np.random.default_rng(seed)
         self.episodes_done = 0
-        self.traces = tr_.make_traces(approximator.params)  # W and b_state become views of traces.layer
+        # W and b_state become views of traces.layer; a bad trace type is refused before that
+        self.traces = tr_.make_traces(approximator.params, traces)
+        self.trace_type = traces
         # float64 scratch even for float32 parameters: the exponentials and the TD error are float64
         self._work = np.zeros((2, approximator.n_hidden))
         self._q = np.zeros(approximator.n_actions)

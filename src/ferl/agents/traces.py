@@ -34,6 +34,32 @@ The forward pass reads the lazy layer through :func:`input_sums`, which keeps ``
 ``sum_i s_i E_hat[i]`` apart: an update changes only beta, so the learner gets the pre-activations of the
 next state under theta_t (for delta) and under theta_{t+1} (for the next step) from one pass over its rows.
 ``Traces.fwd``/``fwd_info`` hold the latter between steps (see ``ferl.agents.sarsa.sarsa_step``).
+
+**Trace type.** :class:`Traces` are the paper's accumulating traces, e <- gamma*lambda*e + grad (eq. 3/9).
+:class:`ReplacingTraces` (the same arrays, another class) are replacing traces after Singh & Sutton (1996),
+"Reinforcement learning with replacing eligibility traces", Machine Learning 22:123-158 (also Sutton &
+Barto 1998, sections 7.8 and 8.4). They define them for binary features: the trace of a feature that is on
+at step t is *set* to 1, the gradient of a linear Q in it, instead of increased by it; the traces of the
+other features decay. ferl applies that rule to every parameter whose input node is on at (s_t, a_t),
+i.e. whose gradient is not identically zero there::
+
+    e_j <- dQ_t(s_t, a_t)/dtheta_j     if theta_j's input node is on
+    e_j <- gamma*lambda*e_j            otherwise
+
+For the free energy (eq. 10) these are the rows W_i., b_i of the active state nodes (s_i != 0; their
+gradient is s_i h_k / Z and s_i / Z), the row U_a., b_a of the taken action (a_j = 1), and the hidden
+biases b_k, whose input is the constant bias node (value 1, section 2.2), which is on at every step; for
+the net (eq. 15), the rows W_i. of the active state nodes and the column V_.a of the taken action. The
+small parameters are replaced too, rather than kept accumulating, so that one rule covers every parameter
+with no exception: the bias node is the extreme case of the revisits that Singh & Sutton's argument is
+about (a feature on at every step, whose accumulating trace grows to 1/(1 - gamma*lambda), 4.3 times its
+gradient at gamma*lambda = 0.768); under the rule the hidden biases keep only the current gradient (a
+one-step trace for 20 of the 15,784 parameters of the digit floor's RBM).
+
+In the lazy layer, replacing the trace of an active row is: fold that row (W[i] += beta*E_hat[i],
+E_hat[i] = 0), then add the gradient as an accumulating trace would. The kernels tell the two classes apart
+at compile time (:func:`is_replacing`), so each class gets its own machine code and that of accumulating
+traces has no test of the trace type in it.
 """
 
 from __future__ import annotations
@@ -41,8 +67,12 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba.extending import overload
 
 from ferl.compiled import in_dtype_of, kernel
+
+#: The trace types of ``SarsaLambda(traces=...)``: the paper's (eq. 3/9), and Singh & Sutton's (1996).
+TRACE_TYPES = ("accumulating", "replacing")
 
 #: c is folded back to 1 when it falls below this: the smaller, the rarer the folds but the larger the
 #: cancellation in W - beta*E_hat. At 1e-3 (about every 26 steps with gamma*lambda = 0.768) the lazy and
@@ -84,13 +114,33 @@ class Traces(NamedTuple):
         return self.layer[:, self.width + self.fwd.shape[0]]
 
 
-def make_traces(params: dict[str, np.ndarray]) -> Traces:
-    """Zero traces for a parameter dict of :class:`FreeEnergyQ` or :class:`NeuralNetQ`.
+class ReplacingTraces(Traces):
+    """:class:`Traces` whose learner replaces the traces of active parameters (module docstring)."""
+
+    __slots__ = ()
+
+
+def is_replacing(tr) -> bool:
+    """Whether ``tr`` are replacing traces; in a kernel a constant of the compiled type (see the overload)."""
+    return isinstance(tr, ReplacingTraces)
+
+
+@overload(is_replacing, inline="always")
+def _is_replacing(tr):
+    flag = getattr(tr, "instance_class", None) is ReplacingTraces
+    return lambda tr: flag
+
+
+def make_traces(params: dict[str, np.ndarray], traces: str = "accumulating") -> Traces:
+    """Zero traces for a parameter dict of :class:`FreeEnergyQ` or :class:`NeuralNetQ`: :class:`Traces`
+    for ``traces="accumulating"`` (eq. 3/9), :class:`ReplacingTraces` for ``"replacing"``.
 
     Moves ``params["W"]`` (and ``params["b_state"]``) into the new input layer and replaces them in ``params``
     by views of it, so the approximator and the learner share one copy of the weights. Arrays taken from
     ``params`` before this call are no longer the live ones.
     """
+    if traces not in TRACE_TYPES:
+        raise ValueError(f"traces must be one of {', '.join(TRACE_TYPES)}, got {traces!r}")
     W = params["W"]
     n_inputs, K = W.shape
     has_bias = "b_state" in params
@@ -108,7 +158,8 @@ def make_traces(params: dict[str, np.ndarray]) -> Traces:
     def zeros_like(name):
         return np.zeros_like(params[name]) if name in params else np.zeros(0, dtype=W.dtype)
 
-    return Traces(
+    cls = ReplacingTraces if traces == "replacing" else Traces
+    return cls(
         layer=layer,
         E_head=np.zeros_like(head),
         E_ba=zeros_like("b_action"),
@@ -212,6 +263,7 @@ def add_input_gradient(tr, idx, val, nnz):
 
     Only the active rows are touched; their stored weights are shifted so that W + beta*E_hat is unchanged.
     ``tr.step`` is overwritten with ``[-beta * grad / c | grad / c]``, the change of a binary input's row.
+    For :class:`ReplacingTraces` the active rows' traces are set to g_i instead (e_i <- g_i).
     """
     step = tr.step
     c = tr.scalars[0]
@@ -222,13 +274,13 @@ def add_input_gradient(tr, idx, val, nnz):
     for k in range(width):
         step[width + k] *= inv_c
         step[k] = -(beta * step[width + k])
+    if is_replacing(tr):  # a compile-time constant: accumulating traces compile without this branch
+        _replace_input_rows(tr, idx, val, nnz, beta)
+        return
     for n in range(nnz):
         i = _row(idx[n])
         s = val[n]
-        if not tr.touched[i]:
-            tr.touched[i] = True
-            tr.touched_rows[tr.n_touched[0]] = i
-            tr.n_touched[0] += 1
+        _touch(tr, i)
         if s == 1.0:  # binary pixels: g = grad exactly, and the shift is beta * g
             for k in range(2 * width):
                 layer[i, k] += step[k]
@@ -237,6 +289,39 @@ def add_input_gradient(tr, idx, val, nnz):
                 g = s * step[width + k]
                 layer[i, width + k] += g
                 layer[i, k] -= beta * g
+
+
+@kernel(inline="always")
+def _touch(tr, i):
+    """Mark row ``i`` as holding a lazy trace this episode (the rows :func:`fold` visits)."""
+    if not tr.touched[i]:
+        tr.touched[i] = True
+        tr.touched_rows[tr.n_touched[0]] = i
+        tr.n_touched[0] += 1
+
+
+@kernel(inline="always")
+def _replace_input_rows(tr, idx, val, nnz, beta):
+    """e_i <- g_i for the active rows (replacing traces): fold the row's beta*E_hat[i] into its weights, then
+    add the gradient as :func:`add_input_gradient` does, so that W + beta*E_hat is unchanged; ``tr.step`` as
+    prepared there."""
+    step = tr.step
+    layer = tr.layer
+    width = layer.shape[1] // 2
+    beta_ = in_dtype_of(layer, beta)  # the fold's arithmetic, in the layer's dtype as in fold()
+    for n in range(nnz):
+        i = _row(idx[n])
+        s = val[n]
+        _touch(tr, i)
+        if s == 1.0:
+            for k in range(width):
+                layer[i, k] = (layer[i, k] + beta_ * layer[i, width + k]) + step[k]
+                layer[i, width + k] = step[width + k]
+        else:
+            for k in range(width):
+                g = s * step[width + k]
+                layer[i, k] = (layer[i, k] + beta_ * layer[i, width + k]) - beta * g
+                layer[i, width + k] = g
 
 
 @kernel(inline="always")
