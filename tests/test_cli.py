@@ -42,9 +42,28 @@ def test_train_other_methods_with_overrides(tmp_path, method):
     assert (config["tau0"], config["tauk"]) == (1.0, 0.001)
 
 
+@pytest.mark.parametrize("task", ["gridworld", "robot"])
+def test_train_trace_type_and_weight_init_reading(tmp_path, task):
+    """--traces and --weight-init-std reach the run (recorded only when not at their defaults)."""
+    args = ["train", task, "--method", "ferl", "--episodes", "3", "--no-progress"]
+    if task == "robot":
+        args += ["--goals", "1"]
+    result = invoke(
+        *args, "--traces", "replacing", "--weight-init-std", "0.001", "--out", str(tmp_path / "a")
+    )
+    assert result.exit_code == 0, result.output
+    config = json.loads((tmp_path / "a" / "run.json").read_text())["config"]
+    assert (config["traces"], config["weight_init_std"]) == ("replacing", 0.001)
+    assert invoke(*args, "--out", str(tmp_path / "b")).exit_code == 0
+    config = json.loads((tmp_path / "b" / "run.json").read_text())["config"]
+    assert "traces" not in config and "weight_init_std" not in config
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
+        (["--traces", "dutch"], "--traces"),
+        (["--weight-init-std", "-1"], "weight_init_std"),
         (["--episodes", "-3"], "episodes"),
         (["--tau0", "0"], "tau0"),
         (["--tau0", "-1"], "tau0"),

@@ -23,6 +23,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from ferl.analysis.paper_values import METHOD_LABELS
+from ferl.approximators.base import PAPER_WEIGHT_INIT_STD
 from ferl.experiments.config import DEFAULT_TAU0, GAMMA, GRIDWORLD_DEFAULT_TAUK, HIDDEN, LAMBDA, ROBOT_TAUK
 
 app = typer.Typer(
@@ -46,6 +47,11 @@ class Method(enum.StrEnum):
 class Dtype(enum.StrEnum):
     float64 = "float64"
     float32 = "float32"
+
+
+class TraceType(enum.StrEnum):
+    accumulating = "accumulating"
+    replacing = "replacing"
 
 
 def _print_version(value: bool):
@@ -136,6 +142,17 @@ ScaleOpt = Annotated[
 ]
 DtypeOpt = Annotated[Dtype, typer.Option(help="Floating-point type of the weights.")]
 BiasOpt = Annotated[float, typer.Option(help="Std of the initial RBM biases (the paper is silent).")]
+WeightInitOpt = Annotated[
+    float,
+    typer.Option(
+        help="Std of the initial input weights W; 0.001 reads the paper's 'variance 0.001' as the std.",
+        show_default="sqrt(0.001) = 0.0316, the paper's 0.001 read as a variance",
+    ),
+]
+TracesOpt = Annotated[
+    TraceType,
+    typer.Option(help="Eligibility traces: the paper's accumulating, or replacing (Singh & Sutton 1996)."),
+]
 ProgressOpt = Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")]
 OverwriteOpt = Annotated[
     bool, typer.Option("--overwrite", help="Replace a finished (or checkpointed) run in the --out directory.")
@@ -296,6 +313,8 @@ def train_gridworld(
     scale: ScaleOpt = None,
     dtype: DtypeOpt = Dtype.float64,
     bias_init_std: BiasOpt = 0.0,
+    weight_init_std: WeightInitOpt = PAPER_WEIGHT_INIT_STD,
+    traces: TracesOpt = TraceType.accumulating,
     images_per_state: Annotated[int, typer.Option(help="Images per digit, as in the paper.")] = 20,
     mnist: Annotated[
         Path | None,
@@ -314,6 +333,7 @@ def train_gridworld(
         env_kwargs["mnist_path"] = str(mnist)
     settings = dict(episodes=episodes, seed=seed, tau0=tau0, tauk=tauk, alpha=alpha, gamma=gamma, lam=lam)
     settings.update(hidden=hidden, scale=scale, dtype=dtype, bias_init_std=bias_init_std)
+    settings.update(weight_init_std=weight_init_std, traces=traces.value)
     _resolve_and_train("gridworld", method, settings, env_kwargs, out, progress, overwrite, resume)
 
 
@@ -349,6 +369,8 @@ def train_robot(
     scale: ScaleOpt = None,
     dtype: DtypeOpt = Dtype.float64,
     bias_init_std: BiasOpt = 0.0,
+    weight_init_std: WeightInitOpt = PAPER_WEIGHT_INIT_STD,
+    traces: TracesOpt = TraceType.accumulating,
     collision_rule: Annotated[
         CollisionRule, typer.Option(help="Slide along walls and blocks, or stay in place.")
     ] = CollisionRule.slide,
@@ -361,6 +383,7 @@ def train_robot(
         fail(f"--goals must be 1, 2, 3 or 4, got {goals}")
     settings = dict(episodes=episodes, seed=seed, tau0=tau0, tauk=tauk, alpha=alpha, gamma=gamma, lam=lam)
     settings.update(hidden=hidden, scale=scale, dtype=dtype, bias_init_std=bias_init_std)
+    settings.update(weight_init_std=weight_init_std, traces=traces.value)
     env_kwargs = {"n_goals": goals, "collision_rule": collision_rule.value}
     _resolve_and_train("robot", method, settings, env_kwargs, out, progress, overwrite, resume)
 

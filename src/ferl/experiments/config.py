@@ -26,6 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ferl.agents.traces import TRACE_TYPES
+from ferl.approximators.base import PAPER_WEIGHT_INIT_STD
+
 TASKS = ("gridworld", "robot")
 METHODS = ("scaled-ferl", "ferl", "nnrl")
 DTYPES = ("float64", "float32")
@@ -43,6 +46,11 @@ DEFAULT_EPISODES = {"gridworld": 10_000, "robot": 2_000}
 MAX_EPISODES = 10**9
 #: Environment options that a run always records, default or not: they name the task's variant.
 ALWAYS_RECORDED = {"gridworld": (), "robot": ("n_goals",)}
+#: Fields added to :class:`RunConfig` after runs were already stored under ids (``sweep_spec.run_id``, the
+#: hash of ``to_dict()``), with their defaults: ``to_dict`` leaves a field out while it is at its default,
+#: so every run of an older version keeps its id and directory, and its ``run.json`` still loads
+#: (``RunConfig(**config)`` fills the default in).
+RECORDED_UNLESS_DEFAULT = {"weight_init_std": PAPER_WEIGHT_INIT_STD, "traces": "accumulating"}
 
 
 @dataclass(frozen=True)
@@ -63,9 +71,17 @@ class RunConfig:
     dtype: str = "float64"
     bias_init_std: float = 0.0
     env_kwargs: dict = field(default_factory=dict)
+    weight_init_std: float = PAPER_WEIGHT_INIT_STD  # std of the initial W (section 3: variance 0.001)
+    traces: str = "accumulating"  # eligibility trace type (ferl.agents.traces)
 
     def to_dict(self):
-        return dataclasses.asdict(self)
+        """The recorded form (``run.json``, the run id): every field, those of
+        :data:`RECORDED_UNLESS_DEFAULT` only when not at their default."""
+        out = dataclasses.asdict(self)
+        for name, default in RECORDED_UNLESS_DEFAULT.items():
+            if out[name] == default:
+                del out[name]
+        return out
 
 
 def _number(name, value, *, low=-math.inf, high=math.inf, low_open=False, integer=False):
@@ -142,6 +158,8 @@ def resolve_config(
     dtype: str = "float64",
     bias_init_std: float = 0.0,
     env_kwargs: dict | None = None,
+    weight_init_std: float = PAPER_WEIGHT_INIT_STD,
+    traces: str = "accumulating",
 ) -> RunConfig:
     """Fill in the paper's settings for ``task`` and ``method`` and validate every value.
 
@@ -153,6 +171,8 @@ def resolve_config(
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     if dtype not in DTYPES:
         raise ValueError(f"dtype must be one of {', '.join(DTYPES)}, got {dtype!r}")
+    if traces not in TRACE_TYPES:
+        raise ValueError(f"traces must be one of {', '.join(TRACE_TYPES)}, got {traces!r}")
     env_kwargs = normalize_env_kwargs(task, env_kwargs or {})
     episodes = DEFAULT_EPISODES[task] if episodes is None else episodes
     episodes = _number("episodes", episodes, low=1, high=MAX_EPISODES, integer=True)
@@ -167,6 +187,7 @@ def resolve_config(
     lam = _number("lam", LAMBDA if lam is None else lam, low=0.0, high=1.0)
     hidden = _number("hidden", HIDDEN if hidden is None else hidden, low=1, integer=True)
     bias_init_std = _number("bias_init_std", bias_init_std, low=0.0)
+    weight_init_std = _number("weight_init_std", weight_init_std, low=0.0)
     n_inputs = n_inputs_for(task, env_kwargs)
     _check_memory(n_inputs, hidden, dtype)
     if method == "nnrl":
@@ -198,6 +219,8 @@ def resolve_config(
         dtype=dtype,
         bias_init_std=bias_init_std,
         env_kwargs=env_kwargs,
+        weight_init_std=weight_init_std,
+        traces=traces,
     )
 
 

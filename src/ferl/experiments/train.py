@@ -52,7 +52,9 @@ def make_env(config: RunConfig, **extra):
 
 def make_approximator(config: RunConfig, n_inputs, n_actions, init_seed):
     if config.method == "nnrl":
-        model = NeuralNetQ(n_inputs, n_actions, config.hidden, seed=init_seed)
+        model = NeuralNetQ(
+            n_inputs, n_actions, config.hidden, seed=init_seed, weight_init_std=config.weight_init_std
+        )
     else:
         model = FreeEnergyQ(
             n_inputs,
@@ -61,6 +63,7 @@ def make_approximator(config: RunConfig, n_inputs, n_actions, init_seed):
             scale=config.scale,
             seed=init_seed,
             bias_init_std=config.bias_init_std,
+            weight_init_std=config.weight_init_std,
         )
     return model.astype(np.dtype(config.dtype))
 
@@ -79,6 +82,7 @@ def make_agent(config: RunConfig):
         tau0=config.tau0,
         tauk=config.tauk,
         seed=policy_seed,
+        traces=config.traces,
     )
     return env, agent, env_seed
 
