@@ -178,8 +178,9 @@ def differences_section(runs, sections=None):
     text = [
         "Every comparison above whose verdict is not 'matches'. Nothing was tuned toward the paper: the "
         "likely causes are tested by sensitivity sweeps instead (for plain FERL on the digit floor: "
-        "`ferl sweep src/ferl/presets/gridworld-sensitivity.toml`, which varies the step size, the bias "
-        "initialisation and the images per state; results and reading in docs/sensitivity.md)."
+        "`ferl sweep src/ferl/presets/gridworld-sensitivity.toml`, which varies one at a time the step "
+        "size, the reading of the weight variance, the trace type, the hidden nodes and the horizon; "
+        "results and reading in docs/sensitivity.md)."
     ]
     if not rows:
         text.append("None: every compared value matches the paper.")

@@ -13,16 +13,28 @@ A sweep file (the shipped presets in ``ferl/presets/*.toml`` use the same format
     tau0 = [0.5, 1.0, 2.0]
     tauk = [0.01, 0.001, 0.0005]
     # alpha, gamma, lam, hidden, scale (a number or "sqrt_inputs"), dtype ("float64"/"float32"),
-    # bias_init_std.  A single value instead of a list means that one value for every run.  A key
-    # left out takes the paper's Table 1 setting of each method (see ferl.experiments.config), so
-    # one file can hold all three methods with their own alpha, scale and (robot) tauk.
+    # bias_init_std, weight_init_std, traces ("accumulating"/"replacing").  A single value instead of
+    # a list means that one value for every run.  A key left out takes the paper's Table 1 setting of
+    # each method (see ferl.experiments.config), so one file can hold all three methods with their own
+    # alpha, scale and (robot) tauk.
+
+    [[variant]]                              # optional, repeatable: one-factor-at-a-time designs
+    alpha = [0.001, 0.002, 0.004]            # [grid] with these keys replaced; lists swept as in [grid]
+    [[variant]]
+    traces = "replacing"
+    [[variant]]
+    episodes = [100000, 200000]              # a variant may also set the episodes (only a variant may)
 
     [env]                                    # optional; keyword arguments of the task's environment
     images_per_state = 20                    # a single value: used as is
     # n_goals = [1, 2, 3, 4]                 # a list: swept like a grid key (robot task)
     # (to pass a list as one value, wrap it in another list: key = [[1, 2]])
 
-The runs of a sweep are every combination of method x env point x grid point x seed, in that order.
+The runs of a sweep are every combination of method x env point x grid point x seed, in that order. With
+``[[variant]]`` tables the grid points are those of each variant in turn (``[grid]`` updated by the
+variant's keys), and a run that two variants share (the baseline that every one-factor variant lists, say)
+is run once: the runs are deduplicated by run id. A variant's ``episodes`` take precedence over the
+top-level ``episodes`` (and over ``ferl reproduce --episodes``, which sets the top level).
 Any unknown key, wrong type or out-of-range value is rejected with ``ValueError("FILE: KEY: reason")``
 before a single run starts: the whole grid is expanded and every point goes through
 :func:`ferl.experiments.config.resolve_config`, and the environment is built once for every distinct
@@ -48,9 +60,14 @@ from pathlib import Path
 
 from ferl.experiments.config import METHODS, TASKS, RunConfig, resolve_config
 
-TOP_LEVEL_KEYS = ("task", "methods", "runs", "seeds", "episodes", "description", "grid", "env")
+TOP_LEVEL_KEYS = ("task", "methods", "runs", "seeds", "episodes", "description", "grid", "env", "variant")
 #: Keys of ``[grid]``, in the order they are expanded (the order in the file does not matter).
-GRID_KEYS = ("tau0", "tauk", "alpha", "gamma", "lam", "hidden", "scale", "dtype", "bias_init_std")
+GRID_KEYS = (
+    "tau0", "tauk", "alpha", "gamma", "lam", "hidden", "scale", "dtype", "bias_init_std", "weight_init_std",
+    "traces",
+)  # fmt: skip
+#: Keys of a ``[[variant]]`` table: the grid keys and the number of episodes.
+VARIANT_KEYS = (*GRID_KEYS, "episodes")
 RUN_ID_LENGTH = 12
 #: A sweep of more runs than this needs a confirmation (``ferl sweep --yes``): the paper's largest study
 #: has 540 runs, so a bigger grid is more likely a typo than a plan.
@@ -71,6 +88,7 @@ class SweepSpec:
     env: dict = field(default_factory=dict)  # key -> tuple of values (a scalar becomes a 1-tuple)
     source: str = "<sweep>"  # file name used in error messages
     description: str = ""
+    variants: tuple = ()  # of dicts key -> tuple of values, keys from VARIANT_KEYS; () = [grid] alone
 
     def with_overrides(self, *, runs=None, seeds=None, episodes=None, methods=None):
         """The same sweep with the seeds (``runs`` -> 0..runs-1), episodes or methods replaced."""
@@ -92,10 +110,18 @@ class SweepSpec:
             changes["methods"] = _parse_methods(data["methods"], self.source)
         return dataclasses.replace(self, **changes)
 
+    def grids(self):
+        """The grid tables to expand: ``[grid]``, or ``[grid]`` updated by each variant in turn."""
+        if not self.variants:
+            return [dict(self.grid)]
+        return [{**self.grid, **variant} for variant in self.variants]
+
     @property
     def n_runs(self):
-        sizes = [len(v) for v in (*self.grid.values(), *self.env.values())]
-        return len(self.methods) * len(self.seeds) * math.prod(sizes)
+        """The runs of the sweep, counting a run that several variants share once per variant."""
+        env = math.prod(len(v) for v in self.env.values())
+        points = sum(math.prod(len(v) for v in grid.values()) for grid in self.grids())
+        return len(self.methods) * len(self.seeds) * env * points
 
 
 def _err(source, key, message):
@@ -181,6 +207,16 @@ def parse_sweep_spec(data: dict, source="<sweep>") -> SweepSpec:
     description = data.get("description", "")
     if not isinstance(description, str):
         raise _err(source, "description", "must be a string")
+    variants = data.get("variant", [])
+    if not isinstance(variants, list) or (not variants and "variant" in data):
+        raise _err(source, "variant", f"must be a non-empty list of tables ([[variant]]), got {variants!r}")
+    variants = tuple(
+        _parse_table(v, f"variant[{i}]", source, allowed=VARIANT_KEYS) for i, v in enumerate(variants)
+    )
+    for i, variant in enumerate(variants):
+        for episodes in variant.get("episodes", ()):
+            if not _is_int(episodes) or episodes < 1:
+                raise _err(source, f"variant[{i}].episodes", f"must be a positive integer, got {episodes!r}")
     return SweepSpec(
         task=data["task"],
         methods=_parse_methods(data["methods"], source),
@@ -190,6 +226,7 @@ def parse_sweep_spec(data: dict, source="<sweep>") -> SweepSpec:
         env=_parse_table(data.get("env", {}), "env", source),
         source=source,
         description=description,
+        variants=variants,
     )
 
 
@@ -216,10 +253,13 @@ def _points(table):
         yield dict(zip(keys, combo, strict=True))
 
 
-def _config_key(message, grid_point, env_point):
-    """The sweep-file key a ``resolve_config`` error is about (its message starts with the parameter)."""
+def _config_key(message, grid_point, env_point, variant=None):
+    """The sweep-file key a ``resolve_config`` error is about (its message starts with the parameter);
+    ``variant``: ``(index, table)`` of the ``[[variant]]`` the grid point comes from."""
     match = re.match(r"\s*(\w+)", message)
     word = match.group(1) if match else ""
+    if variant is not None and word in variant[1]:
+        return f"variant[{variant[0]}].{word}"
     if word in grid_point:
         return f"grid.{word}"
     if word in env_point:
@@ -254,30 +294,34 @@ def expand_spec(spec: SweepSpec, *, check_envs=True) -> list[RunConfig]:
     if check_envs:
         for env_point in env_points:
             check_env(spec.task, env_point, spec.source)
+    variants = list(enumerate(spec.variants)) if spec.variants else [None]
     configs, seen = [], set()
     for method in spec.methods:
         for env_point in env_points:
-            for grid_point in _points(spec.grid):
-                for seed in spec.seeds:
-                    try:
-                        config = resolve_config(
-                            spec.task,
-                            method,
-                            episodes=spec.episodes,
-                            seed=seed,
-                            env_kwargs=env_point,
-                            **grid_point,
-                        )
-                    except (ValueError, TypeError) as exc:
-                        key = _config_key(str(exc), grid_point, env_point)
-                        if key is None:
-                            point = ", ".join(f"{k}={v!r}" for k, v in {**grid_point, **env_point}.items())
-                            key = f"{method}, seed {seed}" + (f", {point}" if point else "")
-                        raise _err(spec.source, key, str(exc)) from None
-                    rid = run_id(config)
-                    if rid not in seen:  # two grid points may resolve to the same run
-                        seen.add(rid)
-                        configs.append(config)
+            for variant, grid in zip(variants, spec.grids(), strict=True):
+                for grid_point in _points(grid):
+                    episodes = grid_point.pop("episodes", spec.episodes)
+                    for seed in spec.seeds:
+                        try:
+                            config = resolve_config(
+                                spec.task,
+                                method,
+                                episodes=episodes,
+                                seed=seed,
+                                env_kwargs=env_point,
+                                **grid_point,
+                            )
+                        except (ValueError, TypeError) as exc:
+                            key = _config_key(str(exc), grid_point, env_point, variant)
+                            if key is None:
+                                point = {**grid_point, **env_point}
+                                where = ", ".join(f"{k}={v!r}" for k, v in point.items())
+                                key = f"{method}, seed {seed}" + (f", {where}" if where else "")
+                            raise _err(spec.source, key, str(exc)) from None
+                        rid = run_id(config)
+                        if rid not in seen:  # two grid points (or variants) may resolve to the same run
+                            seen.add(rid)
+                            configs.append(config)
     return configs
 
 
