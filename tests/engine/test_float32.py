@@ -94,12 +94,11 @@ def test_float32_fold_runs_in_float32_arithmetic(reset):
     ],
     ids=["scaled_ferl", "nnrl"],
 )
-def test_float32_engine_equals_learn(make, alpha):
+@pytest.mark.parametrize("traces", ["accumulating", "replacing"])
+def test_float32_engine_equals_learn(make, alpha, traces):
     """float32 keeps the guarantee of float64: the compiled engine and the Python loop give the same run."""
-    agents = [
-        SarsaLambda(make().astype(np.float32), alpha=alpha, gamma=0.96, lam=0.8, tau0=1.0, tauk=0.01, seed=3)
-        for _ in range(2)
-    ]
+    hyper = {"gamma": 0.96, "lam": 0.8, "tau0": 1.0, "tauk": 0.01, "seed": 3, "traces": traces}
+    agents = [SarsaLambda(make().astype(np.float32), alpha=alpha, **hyper) for _ in range(2)]
     out = run(agents[0], gym.make("ferl/DigitFloor-v0"), 12, seed=21)
     ref = agents[1].learn(gym.make("ferl/DigitFloor-v0"), 12, seed=21)
     np.testing.assert_array_equal(out["steps"], [r["steps"] for r in ref])

@@ -54,7 +54,7 @@ small parameters are replaced too, rather than kept accumulating, so that one ru
 with no exception: the bias node is the extreme case of the revisits that Singh & Sutton's argument is
 about (a feature on at every step, whose accumulating trace grows to 1/(1 - gamma*lambda), 4.3 times its
 gradient at gamma*lambda = 0.768); under the rule the hidden biases keep only the current gradient (a
-one-step trace for 20 of the 15,784 parameters of the digit floor's RBM).
+one-step trace for 20 of the 16,568 parameters of the digit floor's RBM).
 
 In the lazy layer, replacing the trace of an active row is: fold that row (W[i] += beta*E_hat[i],
 E_hat[i] = 0), then add the gradient as an accumulating trace would. The kernels tell the two classes apart
