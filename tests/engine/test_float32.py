@@ -17,7 +17,7 @@ from numba import types
 
 import ferl  # noqa: F401  (registers the environments)
 from ferl.agents import traces as traces_module
-from ferl.agents.sarsa import SarsaLambda, sarsa_step
+from ferl.agents.sarsa import SarsaLambda, loop_step
 from ferl.analysis.digit_floor import evaluate_greedy
 from ferl.approximators.free_energy import FreeEnergyQ
 from ferl.approximators.neural_net import NeuralNetQ
@@ -34,14 +34,15 @@ FLOAT32_2D = types.Array(types.float32, 2, "C")
 def test_float32_arrays_and_specialised_kernels(method):
     env, agent, env_seed = make_agent(resolve_config("gridworld", method, episodes=3, dtype="float32"))
     run(agent, env, 3, seed=env_seed)  # the compiled engine ...
-    agent.learn(env, 1)  # ... and the Python loop, which calls sarsa_step itself
+    agent.learn(env, 1)  # ... and the Python loop, whose step (loop_step) calls sarsa_step
     for name, value in agent.approximator.params.items():
         assert value.dtype == np.float32, name
     for name in ("layer", "E_w", "E_bs", "E_head", "E_ba", "E_bh", "sums", "step"):
         assert getattr(agent.traces, name).dtype == np.float32, name
     for scratch in (agent._work, agent._q, agent.traces.fwd, agent.traces.scalars):
         assert scratch.dtype == np.float64  # the exponentials and the TD error
-    for kernel in (run_digit_floor, sarsa_step):
+    # loop_step, not sarsa_step: a loop_step loaded from Numba's cache never compiles sarsa_step on its own
+    for kernel in (run_digit_floor, loop_step):
         compiled_for = [sig[1] for sig in kernel.signatures]  # the type of U or V, the first array argument
         assert FLOAT32_2D in compiled_for, kernel
 

@@ -230,6 +230,8 @@ def test_run_id_is_stable_and_changes_with_every_value():
         "dtype": "float32",
         "bias_init_std": 0.1,
         "env_kwargs": {"images_per_state": 6},
+        "weight_init_std": 0.001,
+        "traces": "replacing",
         "task": "robot",
     }
     assert set(changes) == {f.name for f in dataclasses.fields(config)}
