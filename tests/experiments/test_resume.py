@@ -16,6 +16,9 @@ CASES = {
     "gridworld": dict(task="gridworld", method="scaled-ferl", episodes=900, chunk=200),
     "robot": dict(task="robot", method="ferl", episodes=60, chunk=20, env_kwargs={"n_goals": 2}),
     "nnrl-float32": dict(task="gridworld", method="nnrl", episodes=600, chunk=150, dtype="float32"),
+    "ferl-replacing": dict(
+        task="gridworld", method="ferl", episodes=600, chunk=150, traces="replacing", weight_init_std=0.001
+    ),
 }
 
 
