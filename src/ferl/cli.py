@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import enum
 import warnings
-from contextlib import contextmanager
 from functools import partial
 from pathlib import Path
 from typing import Annotated
@@ -25,6 +24,7 @@ from rich.table import Table
 from ferl.analysis.paper_values import METHOD_LABELS
 from ferl.approximators.base import PAPER_WEIGHT_INIT_STD
 from ferl.experiments.config import DEFAULT_TAU0, GAMMA, GRIDWORLD_DEFAULT_TAUK, HIDDEN, LAMBDA, ROBOT_TAUK
+from ferl.experiments.interrupts import Terminated, raise_on_sigterm
 
 app = typer.Typer(
     help="Scaled free-energy based reinforcement learning (Elfwing, Uchibe & Doya 2013).",
@@ -82,20 +82,8 @@ def _main(
     warnings.showwarning = show
 
 
-@contextmanager
-def stop_on_sigterm():
-    """Within the block, SIGTERM stops a run or a sweep as Ctrl-C does: the sweep's workers are stopped,
-    finished runs and files are kept, the message is one line (:mod:`ferl.experiments.interrupts`)."""
-    from ferl.experiments.interrupts import raise_on_sigterm
-
-    with raise_on_sigterm():
-        yield
-
-
 def exit_interrupted(exc: KeyboardInterrupt, kept: str):
     """One line for a Ctrl-C or SIGTERM, naming what was ``kept``; exit status 128 + the signal number."""
-    from ferl.experiments.interrupts import Terminated
-
     what, code = ("terminated", 143) if isinstance(exc, Terminated) else ("interrupted", 130)
     err_console.print(f"[bold red]{what}:[/] {escape(kept)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=code)
@@ -242,7 +230,7 @@ def _run_and_report(config, out, progress, overwrite=False, resume=False):
             )
 
         try:
-            with stop_on_sigterm():
+            with raise_on_sigterm():
                 result = train(
                     config,
                     out,
@@ -564,7 +552,7 @@ def _execute_sweep(configs, out, jobs, backend, address, progress):
             markup="[yellow]note:[/] ",
         )
     try:
-        with stop_on_sigterm():
+        with raise_on_sigterm():
             outcome = run_sweep(
                 configs,
                 out,

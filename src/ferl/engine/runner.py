@@ -17,13 +17,23 @@ from ferl.envs.visual_navigation import VisualNavigationEnv
 from ferl.wrappers import neutral_step_limit
 
 RECORD_KEYS = ("episode", "reward", "steps", "tau")
-#: The dtype of each of :data:`RECORD_KEYS`: episode and step counts are integers.
-RECORD_DTYPES = {"episode": np.int64, "reward": np.float64, "steps": np.int64, "tau": np.float64}
+#: The robot task's further records (integer codes and counts).
+ROBOT_RECORD_KEYS = ("goal", "collisions", "start_area")
+#: The dtype of each record: episode and step counts, codes and collisions are integers.
+RECORD_DTYPES = {
+    "episode": np.int64,
+    "reward": np.float64,
+    "steps": np.int64,
+    "tau": np.float64,
+    **dict.fromkeys(ROBOT_RECORD_KEYS, np.int64),
+}
 
 
-def empty_records():
-    """The records of no episode: an empty array of its dtype for each of :data:`RECORD_KEYS`."""
-    return {key: np.zeros(0, dtype=RECORD_DTYPES[key]) for key in RECORD_KEYS}
+def empty_records(robot=False):
+    """The records of no episode: an empty array of its dtype for each of :data:`RECORD_KEYS` (and of
+    :data:`ROBOT_RECORD_KEYS` when ``robot``)."""
+    keys = RECORD_KEYS + (ROBOT_RECORD_KEYS if robot else ())
+    return {key: np.zeros(0, dtype=RECORD_DTYPES[key]) for key in keys}
 
 
 def _learner_args(agent):

@@ -25,13 +25,12 @@ from ferl.compiled import package_stamp
 from ferl.engine import load_kernels
 from ferl.engine import run as run_engine
 from ferl.engine.checkpoint import check_compatible, load_checkpoint, restore_checkpoint, save_checkpoint
-from ferl.engine.runner import RECORD_KEYS
+from ferl.engine.runner import empty_records
 from ferl.experiments import results
 from ferl.experiments.config import RunConfig, derive_seeds
 from ferl.experiments.provenance import provenance
 
 ENV_IDS = {"gridworld": "ferl/DigitFloor-v0", "robot": "ferl/VisualNavigation-v0"}
-ROBOT_RECORD_KEYS = ("goal", "collisions", "start_area")
 
 
 @dataclass
@@ -194,7 +193,7 @@ def train(
             agent, env, remaining, seed=env_seed, chunk=chunk, on_chunk=on_chunk, resume=previous is not None
         )
     except DivergedError as err:
-        records = getattr(err, "records", None) or _empty_records(config.task)
+        records = getattr(err, "records", None) or empty_records(robot=config.task == "robot")
         diverged_at = err.episode
     records = results.episode_table(so_far(records))  # as episodes.parquet holds them (robot goals by name)
     wall = earlier_wall + time.perf_counter() - start
@@ -232,12 +231,6 @@ def train(
     if checkpoint is not None:
         checkpoint.unlink(missing_ok=True)
     return RunResult(records, summary, agent.approximator, env, trajectories)
-
-
-def _empty_records(task):
-    """The records of a run that diverged in its first episode: every column, no rows."""
-    keys = RECORD_KEYS + (ROBOT_RECORD_KEYS if task == "robot" else ())
-    return {k: np.zeros(0, dtype=np.float64 if k in ("reward", "tau") else np.int64) for k in keys}
 
 
 def _concat(first: dict, second: dict) -> dict:
