@@ -36,7 +36,9 @@ def export_reference(commit, dest):
         check=True,
     ).stdout
     with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
-        tar.extractall(dest, filter="data")
+        # the "data" filter exists from Python 3.11.4 on (Debian's 3.11.2 lacks it); the archive is this
+        # repository's own, so extracting without it is safe there
+        tar.extractall(dest, **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
     package = Path(dest) / "ferl_ref"
     (Path(dest) / "src" / "ferl").rename(package)
     for path in package.rglob("*.py"):
