@@ -43,7 +43,7 @@ def test_float32_arrays_and_specialised_kernels(method):
         assert scratch.dtype == np.float64  # the exponentials and the TD error
     # loop_step, not sarsa_step: a loop_step loaded from Numba's cache never compiles sarsa_step on its own
     for kernel in (run_digit_floor, loop_step):
-        compiled_for = [sig[1] for sig in kernel.signatures]  # the type of U or V, the first array argument
+        compiled_for = [sig[0][0] for sig in kernel.signatures]  # U or V, the kernel model's first field
         assert FLOAT32_2D in compiled_for, kernel
 
 

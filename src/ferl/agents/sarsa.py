@@ -23,14 +23,10 @@ import gymnasium as gym
 import numpy as np
 
 from ferl.agents import traces as tr_
+from ferl.approximators import protocol
 from ferl.approximators.base import ActionValueFunction, Seed, State, as_sparse
-from ferl.approximators.free_energy import fe_action_value, fe_value_and_hidden, sigmoid
-from ferl.approximators.neural_net import nn_action_value
 from ferl.compiled import generator_from, generator_handle, kernel, machine_code
 from ferl.wrappers import keeps_observations
-
-FREE_ENERGY = 0
-NEURAL_NET = 1
 
 
 def temperature(tau0, tauk, episode):
@@ -64,78 +60,42 @@ def softmax_sample(q, tau, rng):
 
 
 @kernel(inline="always")
-def _combine(kind, b_hidden, sums, beta, x):
-    """Pre-activations ``x`` of eq. 5 (free energy, with ``b_hidden``) or of the net's hidden nodes from the
-    row sums of ``input_sums`` under the lazy parameter ``beta``; returns the state-bias term
-    ``sum_i s_i b_i`` (0 for the neural net)."""
-    K = x.shape[0]
-    width = sums.shape[0] // 2
-    if kind == FREE_ENERGY:
-        for k in range(K):
-            x[k] = b_hidden[k] + (sums[k] + beta * sums[width + k])
-        return sums[K] + beta * sums[width + K]
-    for k in range(K):
-        x[k] = sums[k] + beta * sums[width + k]
-    return 0.0
-
-
-@kernel(inline="always")
-def _action_values(kind, head, b_action, scale, x, bias, h, q):
-    """Q(s, a) for all actions from the pre-activations ``x`` of s (and, for the net, ``h`` as scratch)."""
-    if kind == FREE_ENERGY:
-        for a in range(q.shape[0]):
-            q[a] = fe_action_value(head, b_action, scale, x, bias, a, h)
-    else:
-        for k in range(x.shape[0]):
-            h[k] = sigmoid(x[k])
-        for a in range(q.shape[0]):
-            q[a] = nn_action_value(head, h, a)
-
-
-@kernel(inline="always")
-def _remember(tr, kind, b_hidden, sums, idx, nnz):
-    """Store the pre-activations of state ``idx[:nnz]`` under the current parameters for the next step."""
-    info = tr.fwd_info
-    info[3] = _combine(kind, b_hidden, sums, tr.scalars[1], tr.fwd)
-    info[0] = 1.0
-    info[1] = nnz
-    info[2] = idx[0] if nnz > 0 else -1
-
-
-@kernel(inline="always")
-def _is_remembered(tr, idx, nnz):
-    """A cheap check that the cached forward pass is the one of state ``idx[:nnz]``."""
-    info = tr.fwd_info
-    return info[0] == 1.0 and info[1] == nnz and info[2] == (idx[0] if nnz > 0 else -1)
+def _remember(m, tr, idx, val, nnz):
+    """Make ``(idx, val)[:nnz]`` the learner's s_t (its own copy) with its pre-activations under the
+    current parameters, from the row sums already in ``tr.sums``."""
+    for n in range(nnz):
+        tr.state_idx[n] = idx[n]
+        tr.state_val[n] = val[n]
+    tr.state_nnz[0] = nnz
+    tr.fwd_info[1] = protocol.pre_activations(m, tr.sums, tr.scalars[1], tr.fwd)
+    tr.fwd_info[0] = 1.0
 
 
 @kernel
-def q_values(kind, head, b_action, b_hidden, scale, tr, idx, val, nnz, work, q):
-    """Q_t(s, a) for all actions under the learner's current (lazy) parameters; ``work`` is (2, K) float64
-    scratch.
-
-    Also caches the pre-activations of ``s`` in ``tr.fwd`` for a ``sarsa_step`` that starts from ``s``.
-    """
+def q_values(m, tr, idx, val, nnz, work, q):
+    """Q_t(s, a) for all actions of state ``(idx, val)[:nnz]`` under the learner's current (lazy) parameters;
+    ``work`` is (2, K) float64 scratch. Makes that state the learner's s_t (see :func:`sarsa_step`)."""
     tr_.input_sums(tr, idx, val, nnz)
-    _remember(tr, kind, b_hidden, tr.sums, idx, nnz)
-    _action_values(kind, head, b_action, scale, tr.fwd, tr.fwd_info[3], work[1], q)
+    _remember(m, tr, idx, val, nnz)
+    protocol.action_values(m, tr.fwd, tr.fwd_info[1], work[1], q)
 
 
 @kernel
-def select_action(kind, head, b_action, b_hidden, scale, tr, idx, val, nnz, tau, rng, work, q):
-    """Softmax action for state ``(idx, val)`` (eq. 13); used at the start of each episode."""
-    q_values(kind, head, b_action, b_hidden, scale, tr, idx, val, nnz, work, q)
+def select_action(m, tr, idx, val, nnz, tau, rng, work, q):
+    """Softmax action for state ``(idx, val)`` (eq. 13), which becomes the learner's s_t; used at the start of
+    each episode."""
+    q_values(m, tr, idx, val, nnz, work, q)
     return softmax_sample(q, tau, rng)
 
 
 @kernel
-def sarsa_step(
-    kind, head, b_action, b_hidden, scale, tr,
-    idx, val, nnz, action, reward, terminal, nidx, nval, nnnz,
-    gamma, lam, alpha, tau, rng, work, q,
-):  # fmt: skip
+def sarsa_step(m, tr, action, reward, terminal, nidx, nval, nnnz, gamma, lam, alpha, tau, rng, work, q):
     """Learn from one transition (s_t, a_t, r_t, s_{t+1}) and return ``(a_{t+1}, delta_t)``.
 
+    ``m`` is the action-value function's kernel model; its kernels (``ferl.approximators.protocol``) give the
+    values and gradient factors, so this rule is the same for every method. s_t is the learner's own state,
+    the one of the last :func:`select_action` or the s_{t+1} of the last call, so the values used here are
+    always those of the state learned from, whatever the caller passes; s_{t+1} is ``(nidx, nval)[:nnnz]``.
     The input weights (and state biases) are read and written in ``tr.layer``. ``work`` is (2, K) float64
     scratch and ``q`` (N_a,) scratch. When ``terminal`` the next state is not read and a_{t+1} = -1. A
     non-finite delta (or non-finite Q) returns at once with a_{t+1} = -1 and no parameter update, so the
@@ -145,31 +105,21 @@ def sarsa_step(
 
     One pass over the active rows of s_{t+1} serves two steps: it gives the pre-activations under theta_t
     (for Q_t(s_{t+1}, .)) and, after the update, under theta_{t+1}, which the next call (whose s_t is this
-    s_{t+1}) reads from ``tr.fwd`` instead of a second pass. So a call must follow the ``select_action`` or
-    ``sarsa_step`` that saw its s_t, with no parameter change in between (as in an episode loop); otherwise
-    it recomputes the pass (a cheap check on ``nnz`` and the first index catches a different state).
+    s_{t+1}) finds in ``tr.fwd`` instead of making a second pass. After a reset of the traces (which drops
+    that cache) the pass over s_t is made again.
     """
-    K = tr.fwd.shape[0]
     width = tr.layer.shape[1] // 2
     x = work[0]
-    h = work[1]
+    g = work[1]
     step = tr.step  # [shift | gradient] of one input row, for add_input_gradient
     sums = tr.sums
-    if not _is_remembered(tr, idx, nnz):
+    idx, val, nnz = tr.state_idx, tr.state_val, tr.state_nnz[0]
+    if tr.fwd_info[0] != 1.0:
         tr_.input_sums(tr, idx, val, nnz)
-        _remember(tr, kind, b_hidden, sums, idx, nnz)
-    # Q_t(s_t, a_t) and the gradient factors of eq. 10 / 15 under the current parameters.
-    if kind == FREE_ENERGY:
-        q_sa = fe_value_and_hidden(head, b_action, scale, tr.fwd, tr.fwd_info[3], action, h)
-        for k in range(K):
-            step[width + k] = h[k] / scale  # dQ/dW_ik = s_i h_k / Z (eq. 10)
-        step[width + K] = 1.0 / scale  # dQ/db_i = s_i / Z
-    else:
-        for k in range(K):
-            h[k] = sigmoid(tr.fwd[k])
-        q_sa = nn_action_value(head, h, action)
-        for k in range(K):
-            step[width + k] = h[k] * (1.0 - h[k]) * head[k, action]  # eq. 15
+        tr.fwd_info[1] = protocol.pre_activations(m, sums, tr.scalars[1], tr.fwd)
+        tr.fwd_info[0] = 1.0
+    # Q_t(s_t, a_t) and the factors of its gradient (eq. 10 / 15) under the current parameters.
+    q_sa = protocol.value_and_gradient(m, tr.fwd, tr.fwd_info[1], action, g, step[width:])
     if not math.isfinite(q_sa):
         return -1, math.nan
     # e_t = gamma*lambda*e_{t-1} + grad Q_t(s_t, a_t)  (eq. 3 / 9). Done before Q_t(s_{t+1}, .) is computed:
@@ -180,30 +130,14 @@ def sarsa_step(
     else:
         tr_.decay(tr, gamma * lam)
     tr_.add_input_gradient(tr, idx, val, nnz)
-    if tr_.is_replacing(tr):  # compile-time constant: e <- grad where the input node is on (traces.py)
-        if kind == FREE_ENERGY:
-            for k in range(K):
-                tr.E_head[action, k] = h[k] / scale
-                tr.E_bh[k] = h[k] / scale
-            tr.E_ba[action] = 1.0 / scale
-        else:
-            for k in range(K):
-                tr.E_head[k, action] = h[k]
-    elif kind == FREE_ENERGY:
-        for k in range(K):
-            tr.E_head[action, k] += h[k] / scale
-            tr.E_bh[k] += h[k] / scale
-        tr.E_ba[action] += 1.0 / scale
-    else:
-        for k in range(K):
-            tr.E_head[k, action] += h[k]
+    protocol.add_head_gradient(m, tr, action, g, q_sa)
     # a_{t+1} from the softmax policy, and the TD error (eq. 2 / 8).
     next_action = -1
     q_next = 0.0
     if not terminal:
         tr_.input_sums(tr, nidx, nval, nnnz)
-        bias = _combine(kind, b_hidden, sums, tr.scalars[1], x)
-        _action_values(kind, head, b_action, scale, x, bias, h, q)
+        bias = protocol.pre_activations(m, sums, tr.scalars[1], x)
+        protocol.action_values(m, x, bias, g, q)
         next_action = softmax_sample(q, tau, rng)
         if next_action < 0:
             return -1, math.nan
@@ -212,11 +146,11 @@ def sarsa_step(
     if not math.isfinite(delta):
         return -1, delta
     # theta_{t+1} = theta_t + alpha * delta_t * e_t  (eq. 1 / 7).
-    tr_.apply_update(head, b_action, b_hidden, tr, alpha * delta)
+    protocol.apply_update(m, tr, alpha * delta, delta)
     if terminal:
         tr.fwd_info[0] = 0.0
-    else:  # the pre-activations of s_{t+1} under theta_{t+1}: same row sums, new beta and b_hidden
-        _remember(tr, kind, b_hidden, sums, nidx, nnnz)
+    else:  # s_{t+1} becomes s_t, its pre-activations under theta_{t+1}: same row sums, new beta (and biases)
+        _remember(m, tr, nidx, nval, nnnz)
     if tr.scalars[0] < tr_.FOLD_BELOW:
         tr_.fold(tr, False)
     return next_action, delta
@@ -239,18 +173,16 @@ def dense_to_sparse(obs, idx, val):
 
 
 @kernel
-def loop_select(kind, head, b_action, b_hidden, scale, tr, idx, val, nnz, tau, rng_handle, work, q):
+def loop_select(m, tr, idx, val, nnz, tau, rng_handle, work, q):
     """:func:`select_action` with the random generator given by ``ferl.compiled.generator_handle``."""
     rng = generator_from(rng_handle)
-    return select_action(kind, head, b_action, b_hidden, scale, tr, idx, val, nnz, tau, rng, work, q)
+    return select_action(m, tr, idx, val, nnz, tau, rng, work, q)
 
 
 @kernel
 def loop_step(
-    kind, head, b_action, b_hidden, scale, tr,
-    idx, val, nnz, action, reward, terminal, obs, nidx, nval, nnnz,
-    gamma, lam, alpha, tau, rng_handle, work, q,
-):  # fmt: skip
+    m, tr, action, reward, terminal, obs, nidx, nval, nnnz, gamma, lam, alpha, tau, rng_handle, work, q
+):
     """:func:`sarsa_step` for the Python loop of :class:`SarsaLambda`, the random generator given by
     ``ferl.compiled.generator_handle``; returns ``(a_{t+1}, delta_t, nnz of s_{t+1})``.
 
@@ -263,24 +195,9 @@ def loop_step(
         if nnnz < 0:
             return -1, math.nan, -1
     rng = generator_from(rng_handle)
-    next_action, delta = sarsa_step(
-        kind, head, b_action, b_hidden, scale, tr,
-        idx, val, nnz, action, reward, terminal, nidx, nval, nnnz,
-        gamma, lam, alpha, tau, rng, work, q,
-    )  # fmt: skip
+    next_action, delta = sarsa_step(m, tr, action, reward, terminal, nidx, nval, nnnz, gamma, lam, alpha, tau,
+                                    rng, work, q)  # fmt: skip
     return next_action, delta, nnnz
-
-
-def kernel_params(approximator: ActionValueFunction):
-    """The small parameter arrays in the order the kernels take them: head (U or V), b_action, b_hidden.
-
-    The input weights (and state biases) travel in the learner's ``Traces.layer``.
-    """
-    p = approximator.params
-    if approximator.kind == FREE_ENERGY:
-        return p["U"], p["b_action"], p["b_hidden"]
-    empty = np.zeros(0, dtype=p["W"].dtype)
-    return p["V"], empty, empty
 
 
 def _flat(obs, n_inputs):
@@ -410,30 +327,28 @@ class SarsaLambda:
         return temperature(self.tau0, self.tauk, self.episodes_done if episode is None else episode)
 
     def _args(self):
-        a = self.approximator
-        return (a.kind, *kernel_params(a), a.scale, self.traces)
+        """The kernels' first two arguments: the approximator's kernel model and the traces."""
+        return self.approximator.kernel_model(), self.traces
 
     def _compiled_calls(self):
         """The machine code of the kernels of :meth:`run_episode` for this learner's arrays and random
         generator (``ferl.compiled.machine_code``), with their buffers; built again only when an array or the
         generator was replaced."""
         args = self._args()
-        owned = (args[1], args[5], self.rng, self._work, self._q)  # head, traces, generator, scratch
-        if args[0] == FREE_ENERGY:  # b_action, b_hidden (the net's are empty arrays made by each call)
-            owned += args[2:4]
+        owned = (*args[0], args[1], self.rng, self._work, self._q)  # model arrays, traces, generator, scratch
         if self._calls is not None and all(a is b for a, b in zip(self._calls[0], owned, strict=True)):
             return self._calls[1]
         n = self.approximator.n_inputs
-        buffers = tuple((np.zeros(n, np.int64), np.zeros(n)) for _ in range(2))
-        (idx, val), (nidx, nval) = buffers
+        buffers = (np.zeros(n, np.int64), np.zeros(n))  # the state just observed
+        idx, val = buffers
         dense = np.zeros(n)
         rng = generator_handle(self.rng)
         end = (self.gamma, self.lam, self.alpha, 1.0, rng, self._work, self._q)
         calls = (
             machine_code(loop_select, (*args, idx, val, 0, 1.0, rng, self._work, self._q)),
-            machine_code(loop_step, (*args, idx, val, 0, 0, 0.0, False, dense, nidx, nval, 0, *end)),
+            machine_code(loop_step, (*args, 0, 0.0, False, dense, idx, val, 0, *end)),
             machine_code(dense_to_sparse, (dense, idx, val)),
-            machine_code(tr_.fold, (args[5], True)),
+            machine_code(tr_.fold, (args[1], True)),
             rng,
             buffers,
             dense,
@@ -470,12 +385,12 @@ class SarsaLambda:
         n_inputs, n_actions = self.approximator.n_inputs, self.approximator.n_actions
         select, step, to_sparse, fold, rng, buffers, dense = self._compiled_calls()
         sparse = getattr(env.unwrapped, "sparse_observation", None) if keeps_observations(env) else None
-        (idx, val), (nidx, nval) = buffers
+        idx, val = buffers
         gamma, lam, alpha, work, q = self.gamma, self.lam, self.alpha, self._work, self._q
         args = self._args()
 
         def read(obs, into_idx, into_val):
-            """The state after a reset or step into a pair of buffers; its nonzero count, or -1 for a dense
+            """The state after a reset or step into the buffers; its nonzero count, or -1 for a dense
             observation copied into ``dense`` for ``step`` to convert."""
             if sparse is not None:
                 i, v = sparse()
@@ -501,11 +416,24 @@ class SarsaLambda:
                 steps += 1
                 reward, terminated = float(reward), bool(terminated)
                 total += reward
-                nnnz = read(obs, nidx, nval)
+                nnnz = read(obs, idx, val)  # s_{t+1}; the learner keeps its own copy of s_t
                 next_action, delta, nnnz = step(
-                    *args, idx, val, nnz, action, reward, terminated, dense, nidx, nval, nnnz,
-                    gamma, lam, alpha, tau, rng, work, q,
-                )  # fmt: skip
+                    *args,
+                    action,
+                    reward,
+                    terminated,
+                    dense,
+                    idx,
+                    val,
+                    nnnz,
+                    gamma,
+                    lam,
+                    alpha,
+                    tau,
+                    rng,
+                    work,
+                    q,
+                )
                 if nnnz < 0:
                     raise ValueError("state contains NaN or infinite values")
                 if not math.isfinite(delta):
@@ -514,7 +442,7 @@ class SarsaLambda:
                     break
                 if not 0 <= next_action < n_actions:
                     raise DivergedError(episode)
-                idx, val, nidx, nval, nnz, action = nidx, nval, idx, val, nnnz, next_action
+                action = next_action
         finally:
             fold(self.traces, True)
         self.episodes_done += 1

@@ -33,7 +33,8 @@ default, float32 with float32 parameters (benchmarks/README.md has how much fast
 The forward pass reads the lazy layer through :func:`input_sums`, which keeps ``sum_i s_i W[i]`` and
 ``sum_i s_i E_hat[i]`` apart: an update changes only beta, so the learner gets the pre-activations of the
 next state under theta_t (for delta) and under theta_{t+1} (for the next step) from one pass over its rows.
-``Traces.fwd``/``fwd_info`` hold the latter between steps (see ``ferl.agents.sarsa.sarsa_step``).
+The learner keeps the state it learns from next, s_t, in ``Traces.state_*`` (its own copy), and
+``Traces.fwd``/``fwd_info`` hold that state's pre-activations between steps (``ferl.agents.sarsa``).
 
 **Trace type.** :class:`Traces` are the paper's accumulating traces, e <- gamma*lambda*e + grad (eq. 3/9).
 :class:`ReplacingTraces` (the same arrays, another class) are replacing traces after Singh & Sutton (1996),
@@ -87,12 +88,16 @@ class Traces(NamedTuple):
     E_head: np.ndarray  # dense trace of U (N_a, K) or of V (K, N_a)
     E_ba: np.ndarray  # (N_a,) dense trace of b_action, or (0,)
     E_bh: np.ndarray  # (K,) dense trace of b_hidden, or (0,)
+    E_scale: np.ndarray  # (1,) trace of a learned scale Z (``ferl.approximators.rbm``); unused otherwise
     scalars: np.ndarray  # float64 [c, beta]
     touched: np.ndarray  # bool (N_s,): row has a nonzero E_hat this episode
-    touched_rows: np.ndarray  # int64 (N_s,): the touched rows, first n_touched[0] of them
+    touched_rows: np.ndarray  # int64 (N_s + 1,): the touched rows, first n_touched[0] of them
     n_touched: np.ndarray  # int64 (1,)
-    fwd: np.ndarray  # float64 (K,): hidden pre-activations of the state the next step starts from
-    fwd_info: np.ndarray  # float64 [valid, nnz, first index, state-bias term] of that state
+    state_idx: np.ndarray  # int64 (N_s,): s_t, the state the next step learns from (its first state_nnz)
+    state_val: np.ndarray  # float64 (N_s,): the values of s_t's nonzero inputs
+    state_nnz: np.ndarray  # int64 (1,): the number of nonzero inputs of s_t
+    fwd: np.ndarray  # float64 (K,): hidden pre-activations of s_t under the current parameters
+    fwd_info: np.ndarray  # float64 [valid, state-bias term] of fwd
     sums: np.ndarray  # (2M,) scratch of input_sums, in the layer's dtype
     step: np.ndarray  # (2M,) scratch of add_input_gradient, in the layer's dtype
 
@@ -164,12 +169,16 @@ def make_traces(params: dict[str, np.ndarray], traces: str = "accumulating") -> 
         E_head=np.zeros_like(head),
         E_ba=zeros_like("b_action"),
         E_bh=zeros_like("b_hidden"),
+        E_scale=np.zeros(1),
         scalars=np.array([1.0, 0.0]),
         touched=np.zeros(n_inputs, dtype=np.bool_),
-        touched_rows=np.zeros(n_inputs, dtype=np.int64),
+        touched_rows=np.zeros(n_inputs + 1, dtype=np.int64),  # one spare entry for _touch_rows
         n_touched=np.zeros(1, dtype=np.int64),
+        state_idx=np.zeros(n_inputs, dtype=np.int64),
+        state_val=np.zeros(n_inputs),
+        state_nnz=np.zeros(1, dtype=np.int64),
         fwd=np.zeros(K),
-        fwd_info=np.zeros(4),
+        fwd_info=np.zeros(2),
         sums=np.zeros(2 * M, dtype=W.dtype),
         step=np.zeros(2 * M, dtype=W.dtype),
     )
@@ -219,6 +228,7 @@ def decay(tr, gamma_lambda):
     _scale2(tr.E_head, gamma_lambda)
     _scale1(tr.E_ba, gamma_lambda)
     _scale1(tr.E_bh, gamma_lambda)
+    tr.E_scale[0] *= gamma_lambda
 
 
 @kernel(inline="always")
@@ -277,11 +287,18 @@ def add_input_gradient(tr, idx, val, nnz):
     if is_replacing(tr):  # a compile-time constant: accumulating traces compile without this branch
         _replace_input_rows(tr, idx, val, nnz, beta)
         return
-    for n in range(nnz):
+    _touch_rows(tr, idx, nnz)
+    n_binary = 0  # leading entries with s_i = 1, as in input_sums: their rows need no test of s
+    while n_binary < nnz and val[n_binary] == 1.0:
+        n_binary += 1
+    for n in range(n_binary):  # binary pixels: g = grad exactly, and the shift is beta * g
+        i = _row(idx[n])
+        for k in range(2 * width):
+            layer[i, k] += step[k]
+    for n in range(n_binary, nnz):
         i = _row(idx[n])
         s = val[n]
-        _touch(tr, i)
-        if s == 1.0:  # binary pixels: g = grad exactly, and the shift is beta * g
+        if s == 1.0:
             for k in range(2 * width):
                 layer[i, k] += step[k]
         else:
@@ -289,6 +306,23 @@ def add_input_gradient(tr, idx, val, nnz):
                 g = s * step[width + k]
                 layer[i, width + k] += g
                 layer[i, k] -= beta * g
+
+
+@kernel(inline="always")
+def _touch_rows(tr, idx, nnz):
+    """:func:`_touch` for the rows ``idx[:nnz]``, in that order, without a branch per row: the row index is
+    written at the end of the list every time and the count grows only for a row not yet touched (the
+    flag is read once per row, so a repeated index counts once). The count stays in a register over the
+    loop; ``touched_rows`` has one spare entry for the write after the list is full."""
+    touched = tr.touched
+    rows = tr.touched_rows
+    count = tr.n_touched[0]
+    for n in range(nnz):
+        i = _row(idx[n])
+        rows[_row(count)] = i
+        count += 1 - np.int64(touched[i])
+        touched[i] = True
+    tr.n_touched[0] = count
 
 
 @kernel(inline="always")
@@ -358,6 +392,7 @@ def fold(tr, reset):
         _scale2(tr.E_head, 0.0)
         _scale1(tr.E_ba, 0.0)
         _scale1(tr.E_bh, 0.0)
+        tr.E_scale[0] = 0.0
         tr.fwd_info[0] = 0.0
     tr.scalars[0] = 1.0
     tr.scalars[1] = 0.0

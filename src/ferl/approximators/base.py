@@ -47,9 +47,12 @@ def check_positive_int(name, value):
 
 
 class ActionValueFunction:
-    """Base of :class:`FreeEnergyQ` and :class:`NeuralNetQ`: Q(s, .) for a flat state, discrete actions."""
+    """Base of ferl's action-value functions (:class:`FreeEnergyQ`, :class:`ExpectedEnergyQ`,
+    :class:`NeuralNetQ`): Q(s, .) for a flat state, discrete actions.
 
-    kind: int  # which compiled kernels the learner uses for this approximator
+    A subclass has its method's compiled kernels registered for the kernel model that
+    :meth:`kernel_model` returns (``ferl.approximators.protocol``); the learner needs nothing else.
+    """
 
     def __init__(self, n_inputs: int, n_actions: int, n_hidden: int, seed: Seed) -> None:
         self.n_inputs = check_positive_int("n_inputs", n_inputs)
@@ -72,12 +75,19 @@ class ActionValueFunction:
         return int(action)
 
     @property
-    def scale(self) -> float:  # overridden by FreeEnergyQ; NNRL has no scale (Z = 1)
-        return getattr(self, "_scale", 1.0)
+    def scale(self) -> float:  # overridden by the RBM methods; the network has no scale (Z = 1)
+        return 1.0
 
-    @scale.setter
-    def scale(self, value: float) -> None:
-        self._scale = float(value)
+    def live_arrays(self) -> dict[str, np.ndarray]:
+        """Every array that learning changes: ``params``, and a method's own state (a learned Z)."""
+        return dict(self.params)
+
+    def kernel_model(self):
+        """The ``NamedTuple`` of live arrays that the method's compiled kernels take (``protocol``)."""
+        raise NotImplementedError
+
+    def values(self, state: State) -> np.ndarray:
+        raise NotImplementedError
 
     def greedy_action(self, state: State) -> int:
         """argmax_a Q(s, a) (ties go to the lowest action index)."""
@@ -114,11 +124,12 @@ class ActionValueFunction:
 
 
 def load_approximator(path: str | os.PathLike) -> ActionValueFunction:
-    """Read a file written by ``save`` back into a :class:`FreeEnergyQ` or :class:`NeuralNetQ`."""
+    """Read a file written by ``save`` back into the approximator that wrote it."""
+    from ferl.approximators.expected_energy import ExpectedEnergyQ
     from ferl.approximators.free_energy import FreeEnergyQ
     from ferl.approximators.neural_net import NeuralNetQ
 
-    classes = {"FreeEnergyQ": FreeEnergyQ, "NeuralNetQ": NeuralNetQ}
+    classes = {c.__name__: c for c in (FreeEnergyQ, ExpectedEnergyQ, NeuralNetQ)}
     path = Path(path)
     if path.is_file() and not zipfile.is_zipfile(path):
         raise ValueError(f"{path}: not a ferl parameter file (not a NumPy .npz archive)")
@@ -133,8 +144,10 @@ def load_approximator(path: str | os.PathLike) -> ActionValueFunction:
     cls = classes.get(meta.get("class"))
     if cls is None:
         raise ValueError(f"{path}: unknown approximator class {meta.get('class')!r}")
-    kwargs = {"scale": meta["scale"]} if cls is FreeEnergyQ else {}
-    model = cls(meta["n_inputs"], meta["n_actions"], meta["n_hidden"], seed=0, **kwargs)
+    try:
+        model = cls._from_saved(meta)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: not a ferl parameter file (bad metadata: {exc})") from None
     for name, arr in model.params.items():
         if name not in arrays or arrays[name].shape != arr.shape:
             raise ValueError(f"{path}: parameter {name!r} missing or of the wrong shape")

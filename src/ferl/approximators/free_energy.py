@@ -1,123 +1,38 @@
 """Free-energy action values: Q(s, a) = -F(s, a) / Z (paper section 2.2, eq. 4-10).
 
-A restricted Boltzmann machine with binary (or [0, 1]-valued) state nodes ``s``, one-hot action nodes ``a``
-and K sigmoid hidden nodes. With ``h_k = sigma(z_k)`` and ``z_k = sum_i w_ik s_i + u_ak + b_k`` (eq. 5), the
-free energy of eq. 4 collapses to
+A restricted Boltzmann machine (``rbm.py``) with binary (or [0, 1]-valued) state nodes ``s``, one-hot action
+nodes ``a`` and K sigmoid hidden nodes. With ``h_k = sigma(z_k)`` and ``z_k = sum_i w_ik s_i + u_ak + b_k``
+(eq. 5), the free energy of eq. 4 collapses to
 
     -F(s, a) = sum_i b_i s_i + b_a + sum_k softplus(z_k),
 
-because ``z h - (h log h + (1 - h) log(1 - h)) = log(1 + e^z)`` at ``h = sigma(z)``. The kernels below use
-that closed form; the tests check it against eq. 4 written out and against brute-force enumeration of the 2^K
-hidden configurations. ``Z = 1`` is plain FERL (Sallans & Hinton 2004), ``Z = sqrt(N_s)`` is scaled FERL.
+because ``z h - (h log h + (1 - h) log(1 - h)) = log(1 + e^z)`` at ``h = sigma(z)``; its gradient (eq. 10)
+has the factor ``h_k / Z`` for W_ik (times s_i), U_ak and b_k, ``1/Z`` for b_i (times s_i) and b_a. The
+kernels below use that closed form; the tests check it against eq. 4 written out and against brute-force
+enumeration of the 2^K hidden configurations. ``Z = 1`` is plain FERL (Sallans & Hinton 2004),
+``Z = sqrt(N_s)`` is scaled FERL; ``rbm.py`` has the other scale rules.
 
-The compiled kernels take the parameters as separate arrays so the learning engine can call them inside
-its own compiled loop; :class:`FreeEnergyQ` is the Python face over the same kernels.
+The method is this module: its kernel model :class:`FreeEnergyModel` and the five kernels registered for it
+(``ferl.approximators.protocol``), which the learner calls; :class:`FreeEnergyQ` is the Python face over the
+same kernels.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Literal
 
 import numpy as np
-from llvmlite import ir
-from numba import types
-from numba.extending import intrinsic, overload
 
-from ferl.approximators.base import PAPER_WEIGHT_INIT_STD, ActionValueFunction, Seed, State, as_sparse
+from ferl.approximators import protocol
+from ferl.approximators.activations import exp_neg
+from ferl.approximators.rbm import (
+    RBMActionValues,
+    RBMModel,
+    rbm_add_head_gradient,
+    rbm_apply_update,
+    rbm_pre_activations,
+)
 from ferl.compiled import kernel
-
-
-@kernel(inline="always")
-def softplus(z):
-    """log(1 + e^z), stable for large |z|."""
-    if z > 0.0:
-        return z + math.log1p(math.exp(-z))
-    return math.log1p(math.exp(z))
-
-
-def _float64_from_bits(bits):
-    """The float64 whose IEEE-754 bit pattern is the int64 ``bits`` (the compiled kernels use the
-    overload below; this Python body serves ``NUMBA_DISABLE_JIT=1``)."""
-    return float(np.int64(bits).view(np.float64))
-
-
-@intrinsic
-def _bitcast_int64_to_float64(typingctx, bits):
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], ir.DoubleType())
-
-    return types.float64(types.int64), codegen
-
-
-@overload(_float64_from_bits, inline="always", jit_options={"cache": True})
-def _float64_from_bits_compiled(bits):
-    return lambda bits: _bitcast_int64_to_float64(bits)
-
-
-_LN2_HI = 6.93147180369123816490e-01  # ln 2 split so that n * _LN2_HI is exact (fdlibm's constants)
-_LN2_LO = 1.90821492927058770002e-10
-_INV_LN2 = 1.44269504088896338700e00
-_EXP_TAYLOR = tuple(1.0 / math.factorial(k) for k in range(14))
-
-
-@kernel(inline="always")
-def exp_neg(t):
-    """e^-t for t >= 0 within 1 ulp (NaN stays NaN), in plain arithmetic so that loops over it vectorize.
-
-    A libm ``exp`` is a call, which keeps a loop scalar, and the action values need about a hundred
-    exponentials per learning step. Cody-Waite reduction e^-t = 2^-n e^r with |r| <= ln(2)/2, a degree-13
-    Taylor polynomial for e^r (truncation error < 4e-18) and the exponent bits of 2^-n; t is capped at 708,
-    where e^-t is already below 1e-307.
-    """
-    t = min(float(t), 708.0)  # float64 whatever the argument's type
-    n = math.floor(t * _INV_LN2 + 0.5)
-    r = (n * _LN2_HI - t) + n * _LN2_LO
-    c = _EXP_TAYLOR
-    p = c[13]
-    p = p * r + c[12]
-    p = p * r + c[11]
-    p = p * r + c[10]
-    p = p * r + c[9]
-    p = p * r + c[8]
-    p = p * r + c[7]
-    p = p * r + c[6]
-    p = p * r + c[5]
-    p = p * r + c[4]
-    p = p * r + c[3]
-    p = p * r + c[2]
-    p = p * r + c[1]
-    p = p * r + c[0]
-    n_int = int(n) if n == n else 0  # n is NaN only when t is, and then p is NaN already
-    return p * _float64_from_bits(np.int64(1023 - n_int) << 52)
-
-
-@kernel(inline="always")
-def sigmoid(z):
-    """Eq. 6, stable for large |z|: 1 / (1 + e^-z) for z >= 0, e^z / (1 + e^z) below (a select, no branch)."""
-    e = exp_neg(abs(z))
-    return (1.0 if z >= 0.0 else e) / (1.0 + e)
-
-
-@kernel
-def fe_state_terms(W, b_state, b_hidden, idx, val, nnz, x):
-    """Action-independent part of the forward pass for the sparse state ``(idx, val)[:nnz]``.
-
-    Writes ``x_k = sum_i w_ik s_i + b_k`` into ``x`` and returns ``sum_i b_i s_i``. (The learner reads its
-    lazy parameters through ``ferl.agents.traces.input_sums`` instead.)
-    """
-    K = x.shape[0]
-    for k in range(K):
-        x[k] = b_hidden[k]
-    bias = 0.0
-    for n in range(nnz):
-        i = idx[n]
-        s = val[n]
-        bias += b_state[i] * s
-        for k in range(K):
-            x[k] += W[i, k] * s
-    return bias
-
 
 #: Bound on the running product of (1 + e^{-|z_k|}) factors (each <= 2) before it is folded into a log.
 _PRODUCT_LIMIT = 1e250
@@ -146,16 +61,10 @@ def fe_action_value(U, b_action, scale, x, bias, a, e):
     return (total + math.log(prod)) / scale
 
 
-@kernel
-def fe_hidden(U, x, a, h):
-    """Hidden activations h_k = sigma(z_k) for action ``a`` (eq. 5)."""
-    for k in range(x.shape[0]):
-        h[k] = sigmoid(x[k] + U[a, k])
-
-
 @kernel(inline="always")
 def fe_value_and_hidden(U, b_action, scale, x, bias, a, h):
-    """``fe_action_value`` and ``fe_hidden`` in one pass over the same exponentials."""
+    """``fe_action_value`` and the hidden activations sigma(z_k) into ``h``, in one pass over the same
+    exponentials."""
     K = x.shape[0]
     for k in range(K):
         h[k] = exp_neg(abs(x[k] + U[a, k]))
@@ -174,6 +83,43 @@ def fe_value_and_hidden(U, b_action, scale, x, bias, a, h):
     return (total + math.log(prod)) / scale
 
 
+class FreeEnergyModel(RBMModel):
+    """The kernel model of the free-energy method (``protocol``)."""
+
+    __slots__ = ()
+
+
+@kernel(inline="always")
+def fe_action_values(m, x, bias, h, q):
+    """Q(s, a) = -F(s, a) / Z for every action (``protocol.action_values``)."""
+    scale = m.scale[0]
+    for a in range(q.shape[0]):
+        q[a] = fe_action_value(m.U, m.b_action, scale, x, bias, a, h)
+
+
+@kernel(inline="always")
+def fe_value_and_gradient(m, x, bias, a, g, grad_in):
+    """Q(s, a) and the gradient factors of eq. 10: ``g_k = grad_in_k = h_k / Z``, ``grad_in_K = 1/Z``."""
+    scale = m.scale[0]
+    q_sa = fe_value_and_hidden(m.U, m.b_action, scale, x, bias, a, g)
+    K = g.shape[0]
+    for k in range(K):
+        g[k] = g[k] / scale  # dQ/dW_ik = s_i h_k / Z, dQ/du_ak = dQ/db_k = h_k / Z (eq. 10)
+        grad_in[k] = g[k]
+    grad_in[K] = 1.0 / scale  # dQ/db_i = s_i / Z
+    return q_sa
+
+
+protocol.register(
+    FreeEnergyModel,
+    pre_activations=rbm_pre_activations,
+    action_values=fe_action_values,
+    value_and_gradient=fe_value_and_gradient,
+    add_head_gradient=rbm_add_head_gradient,
+    apply_update=rbm_apply_update,
+)
+
+
 def free_energy_eq4(W, U, b_state, b_action, b_hidden, s, a):
     """Eq. 4 written out term by term (NumPy, dense), the reference for the compiled closed form."""
     a_vec = np.zeros(U.shape[0])
@@ -184,7 +130,7 @@ def free_energy_eq4(W, U, b_state, b_action, b_hidden, s, a):
     return -interaction - s @ b_state - a_vec @ b_action - b_hidden @ h + entropy_terms
 
 
-class FreeEnergyQ(ActionValueFunction):
+class FreeEnergyQ(RBMActionValues):
     """Action values as scaled negative free energy of an RBM, Q = -F/Z (eq. 4-10).
 
     Parameters
@@ -195,8 +141,10 @@ class FreeEnergyQ(ActionValueFunction):
         Number of one-hot action nodes N_a.
     n_hidden : int, default 20
         Number of hidden nodes K (20 in all of the paper's experiments).
-    scale : float or "sqrt_inputs", default 1.0
-        The scaling factor Z. 1 is plain FERL; ``"sqrt_inputs"`` is the paper's scaled FERL, Z = sqrt(N_s).
+    scale : float, "sqrt_inputs", "hidden_aware" or "learnable", default 1.0
+        The scaling factor Z. 1 is plain FERL; ``"sqrt_inputs"`` is the paper's scaled FERL, Z = sqrt(N_s);
+        ``"hidden_aware"`` is sqrt(N_s) * K / 20; ``"learnable"`` starts at sqrt(N_s) and learns Z
+        (``ferl.approximators.rbm``; ``scale`` is then its current value).
     seed : int or numpy Generator, optional
         Initialisation as in section 3: W ~ N(0, 0.001) and U ~ N(0, 1) (variances, not standard
         deviations; see ``weight_init_std``). The paper does not say how the biases b_i, b_j, b_k start;
@@ -206,97 +154,15 @@ class FreeEnergyQ(ActionValueFunction):
     weight_init_std : float, default sqrt(0.001)
         Standard deviation of the initial W. The default reads section 3's "variance equal to 0.001" as
         a variance; 0.001 is the reading of 0.001 as the standard deviation (docs/decisions.md).
+    scale_alpha : float, default 0.01
+        Step size of a learned Z (``scale="learnable"`` only).
 
     ``params`` holds the live arrays ``W`` (N_s x K), ``U`` (N_a x K), ``b_state`` (N_s), ``b_action`` (N_a)
-    and ``b_hidden`` (K); the learner updates them in place.
+    and ``b_hidden`` (K); the learner updates them in place (and a learned Z, ``scale``).
     """
 
-    kind = 0  # the kernel switch of ferl.agents.sarsa
+    model_class = FreeEnergyModel
 
-    def __init__(
-        self,
-        n_inputs: int,
-        n_actions: int,
-        n_hidden: int = 20,
-        scale: float | Literal["sqrt_inputs"] = 1.0,
-        seed: Seed = None,
-        bias_init_std: float = 0.0,
-        weight_init_std: float = PAPER_WEIGHT_INIT_STD,
-    ) -> None:
-        super().__init__(n_inputs, n_actions, n_hidden, seed)
-        self.scale = self._resolve_scale(scale, n_inputs)
-        bias_init_std = self._check_nonnegative("bias_init_std", bias_init_std)
-        weight_init_std = self._check_nonnegative("weight_init_std", weight_init_std)
-        rng = self._init_rng
-        self.params = {
-            "W": rng.normal(0.0, weight_init_std, (n_inputs, n_hidden)),
-            "U": rng.normal(0.0, 1.0, (n_actions, n_hidden)),
-            "b_state": rng.normal(0.0, bias_init_std, n_inputs) if bias_init_std else np.zeros(n_inputs),
-            "b_action": rng.normal(0.0, bias_init_std, n_actions) if bias_init_std else np.zeros(n_actions),
-            "b_hidden": rng.normal(0.0, bias_init_std, n_hidden) if bias_init_std else np.zeros(n_hidden),
-        }
-
-    @staticmethod
-    def _resolve_scale(scale, n_inputs):
-        if isinstance(scale, str):
-            if scale != "sqrt_inputs":
-                raise ValueError(f"scale must be a positive number or 'sqrt_inputs', got {scale!r}")
-            return math.sqrt(n_inputs)
-        if isinstance(scale, bool) or not isinstance(scale, int | float) or not scale > 0:
-            raise ValueError(f"scale must be a positive number or 'sqrt_inputs', got {scale!r}")
-        if not math.isfinite(scale):
-            raise ValueError(f"scale must be finite, got {scale!r}")
-        return float(scale)
-
-    def _state_terms(self, state):
-        idx, val = as_sparse(state, self.n_inputs)
-        p = self.params
-        x = np.empty(self.n_hidden, dtype=p["W"].dtype)
-        bias = fe_state_terms(p["W"], p["b_state"], p["b_hidden"], idx, val, idx.size, x)
-        return idx, val, x, bias
-
-    def values(self, state: State) -> np.ndarray:
-        """Q(s, a) for every action a, shape (n_actions,)."""
-        _, _, x, bias = self._state_terms(state)
-        p = self.params
-        return np.array(
-            [
-                fe_action_value(p["U"], p["b_action"], self.scale, x, bias, a, np.empty_like(x))
-                for a in range(self.n_actions)
-            ]
-        )
-
-    def free_energy(self, state: State, action: int) -> float:
+    def free_energy(self, state, action: int) -> float:
         """F(s, a) of eq. 4 (unscaled)."""
         return -self.values(state)[self._check_action(action)] * self.scale
-
-    def hidden(self, state: State, action: int) -> np.ndarray:
-        """Hidden activations h_k(s, a) of eq. 5, shape (n_hidden,)."""
-        action = self._check_action(action)
-        _, _, x, _ = self._state_terms(state)
-        h = np.empty(self.n_hidden)
-        fe_hidden(self.params["U"], x, action, h)
-        return h
-
-    def gradient(self, state: State, action: int) -> dict[str, np.ndarray]:
-        """dQ/dtheta = (1/Z) d(-F)/dtheta (eq. 9-10), a dict shaped like ``params``."""
-        action = self._check_action(action)
-        idx, val, _, _ = self._state_terms(state)
-        h = self.hidden(state, action)
-        s = np.zeros(self.n_inputs)
-        s[idx] = val
-        z = self.scale
-        g_action = np.zeros(self.n_actions)
-        g_action[action] = 1.0 / z
-        g_u = np.zeros((self.n_actions, self.n_hidden))
-        g_u[action] = h / z
-        return {
-            "W": np.outer(s, h) / z,
-            "U": g_u,
-            "b_state": s / z,
-            "b_action": g_action,
-            "b_hidden": h / z,
-        }
-
-    def _extra_state(self):
-        return {"scale": self.scale}

@@ -1,33 +1,94 @@
-"""The NNRL baseline: a two-layer feedforward network with linear Q outputs (paper section 3, eq. 15).
+"""The NNRL baseline: a two-layer feedforward network with linear Q outputs (paper section 3, eq. 15), with
+the hidden activation of the paper (sigmoid) or of Elfwing, Uchibe & Doya (2018): SiLU or dSiLU.
 
-Hidden nodes ``delta_k = sigma(sum_i w_ik s_i)`` (no biases, as in the paper's text), outputs
+Hidden nodes ``delta_k = f(z_k)``, ``z_k = sum_i w_ik s_i`` (no biases, as in the paper's text), outputs
 ``Q(s, a) = sum_k w_ka delta_k``, with derivatives
 
-    dQ/dw_ik = delta_k (1 - delta_k) w_ka s_i,      dQ/dw_ka = delta_k.          (eq. 15)
+    dQ/dw_ik = f'(z_k) w_ka s_i,      dQ/dw_ka = delta_k                         (eq. 15 for f = sigma)
+
+where f' = sigma (1 - sigma) for the sigmoid, dSiLU for SiLU and d dSiLU / dz for dSiLU
+(``ferl.approximators.activations``).
+
+The method is this module: a kernel model per activation and the five kernels registered for them
+(``ferl.approximators.protocol``); :class:`NeuralNetQ` is the Python face over the same kernels.
 """
 
 from __future__ import annotations
 
-import numpy as np
+from typing import Literal, NamedTuple
 
+import numpy as np
+from numba.extending import overload
+
+from ferl.agents import traces as tr_
+from ferl.approximators import protocol
+from ferl.approximators.activations import dsilu, dsilu_derivative, sigmoid, silu
 from ferl.approximators.base import PAPER_WEIGHT_INIT_STD, ActionValueFunction, Seed, State, as_sparse
-from ferl.approximators.free_energy import sigmoid
 from ferl.compiled import kernel
 
 
-@kernel
-def nn_hidden(W, idx, val, nnz, h):
-    """Hidden activations delta_k of the sparse state ``(idx, val)[:nnz]``."""
-    K = h.shape[0]
-    for k in range(K):
-        h[k] = 0.0
-    for n in range(nnz):
-        i = idx[n]
-        s = val[n]
-        for k in range(K):
-            h[k] += W[i, k] * s
-    for k in range(K):
-        h[k] = sigmoid(h[k])
+class NeuralNetModel(NamedTuple):
+    """The small live array of the network, for the compiled kernels: the output weights V (K, N_a)."""
+
+    V: np.ndarray
+
+
+class SigmoidNetModel(NeuralNetModel):
+    __slots__ = ()
+
+
+class SiLUNetModel(NeuralNetModel):
+    __slots__ = ()
+
+
+class DSiLUNetModel(NeuralNetModel):
+    __slots__ = ()
+
+
+@kernel(inline="always")
+def _sigmoid_slope(z, h):
+    return h * (1.0 - h)  # sigma' from sigma itself, as eq. 15 writes it
+
+
+@kernel(inline="always")
+def _silu_slope(z, h):
+    return dsilu(z)
+
+
+@kernel(inline="always")
+def _dsilu_slope(z, h):
+    return dsilu_derivative(z)
+
+
+#: activation name -> (kernel model, f, f'(z, f(z))).
+ACTIVATIONS = {
+    "sigmoid": (SigmoidNetModel, sigmoid, _sigmoid_slope),
+    "silu": (SiLUNetModel, silu, _silu_slope),
+    "dsilu": (DSiLUNetModel, dsilu, _dsilu_slope),
+}
+_BY_MODEL = {model: (f, slope) for model, f, slope in ACTIVATIONS.values()}
+
+
+def activation(m, z):
+    """f(z), the hidden activation of the network ``m``; a compile-time choice in a kernel."""
+    return _BY_MODEL[type(m)][0](z)
+
+
+def activation_slope(m, z, h):
+    """f'(z) given h = f(z)."""
+    return _BY_MODEL[type(m)][1](z, h)
+
+
+@overload(activation, inline="always")
+def _activation(m, z):
+    f = _BY_MODEL[m.instance_class][0]
+    return lambda m, z: f(z)
+
+
+@overload(activation_slope, inline="always")
+def _activation_slope(m, z, h):
+    f = _BY_MODEL[m.instance_class][1]
+    return lambda m, z, h: f(z, h)
 
 
 @kernel(inline="always")
@@ -39,13 +100,87 @@ def nn_action_value(V, h, a):
     return total
 
 
+@kernel(inline="always")
+def nn_pre_activations(m, sums, beta, x):
+    """z_k = sum_i w_ik s_i into ``x``; no state-bias term (returns 0)."""
+    width = sums.shape[0] // 2
+    for k in range(x.shape[0]):
+        x[k] = sums[k] + beta * sums[width + k]
+    return 0.0
+
+
+@kernel(inline="always")
+def nn_action_values(m, x, bias, h, q):
+    """Q(s, a) for every action; ``h`` gets the hidden activations."""
+    for k in range(x.shape[0]):
+        h[k] = activation(m, x[k])
+    for a in range(q.shape[0]):
+        q[a] = nn_action_value(m.V, h, a)
+
+
+@kernel(inline="always")
+def nn_value_and_gradient(m, x, bias, a, g, grad_in):
+    """Q(s, a) and the factors of eq. 15: ``g_k = delta_k`` (for w_ka), ``grad_in_k = f'(z_k) w_ka``."""
+    K = x.shape[0]
+    for k in range(K):
+        g[k] = activation(m, x[k])
+    q_sa = nn_action_value(m.V, g, a)
+    for k in range(K):
+        grad_in[k] = activation_slope(m, x[k], g[k]) * m.V[k, a]
+    return q_sa
+
+
+@kernel(inline="always")
+def nn_add_head_gradient(m, tr, a, g, q_sa):
+    """e += dQ/dw_ka = delta_k for the taken action's column (set instead for replacing traces)."""
+    if tr_.is_replacing(tr):
+        for k in range(g.shape[0]):
+            tr.E_head[k, a] = g[k]
+    else:
+        for k in range(g.shape[0]):
+            tr.E_head[k, a] += g[k]
+
+
+@kernel(inline="always")
+def nn_apply_update(m, tr, alpha_delta, delta):
+    """V += alpha * delta * e (eq. 1); the net has no biases (``tr.E_ba``, ``tr.E_bh`` are empty)."""
+    tr_.apply_update(m.V, tr.E_ba, tr.E_bh, tr, alpha_delta)
+
+
+for _model, _, _ in ACTIVATIONS.values():
+    protocol.register(
+        _model,
+        pre_activations=nn_pre_activations,
+        action_values=nn_action_values,
+        value_and_gradient=nn_value_and_gradient,
+        add_head_gradient=nn_add_head_gradient,
+        apply_update=nn_apply_update,
+    )
+
+
+@kernel
+def nn_hidden_inputs(W, idx, val, nnz, x):
+    """z_k = sum_i w_ik s_i of the sparse state ``(idx, val)[:nnz]`` from a plain weight array."""
+    K = x.shape[0]
+    for k in range(K):
+        x[k] = 0.0
+    for n in range(nnz):
+        i = idx[n]
+        s = val[n]
+        for k in range(K):
+            x[k] += W[i, k] * s
+
+
 class NeuralNetQ(ActionValueFunction):
     """Two-layer network action values of the NNRL baseline (eq. 15).
 
     Parameters
     ----------
     n_inputs, n_actions, n_hidden : int
-        State nodes, Q outputs and sigmoid hidden nodes (K = 20 in the paper).
+        State nodes, Q outputs and hidden nodes (K = 20 in the paper).
+    activation : "sigmoid", "silu" or "dsilu", default "sigmoid"
+        The hidden activation: the paper's sigmoid (NNRL), or SiLU z sigma(z) or dSiLU
+        sigma(z)(1 + z(1 - sigma(z))) of Elfwing, Uchibe & Doya (2018).
     seed : int or numpy Generator, optional
         Initialisation as in section 3 ("for all three methods"): input weights ``W`` ~ N(0, 0.001), output
         weights ``V`` ~ N(0, 1) (variances; see ``weight_init_std``).
@@ -55,17 +190,23 @@ class NeuralNetQ(ActionValueFunction):
     ``params`` holds the live arrays ``W`` (n_inputs x n_hidden) and ``V`` (n_hidden x n_actions).
     """
 
-    kind = 1  # the kernel switch of ferl.agents.sarsa
-
     def __init__(
         self,
         n_inputs: int,
         n_actions: int,
         n_hidden: int = 20,
+        activation: Literal["sigmoid", "silu", "dsilu"] = "sigmoid",
         seed: Seed = None,
         weight_init_std: float = PAPER_WEIGHT_INIT_STD,
     ) -> None:
+        if isinstance(activation, int | np.integer | np.random.Generator) and not isinstance(
+            activation, bool
+        ):
+            raise ValueError(f"activation must be one of {', '.join(ACTIVATIONS)} (pass the seed as seed=)")
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {', '.join(ACTIVATIONS)}, got {activation!r}")
         super().__init__(n_inputs, n_actions, n_hidden, seed)
+        self.activation = activation
         weight_init_std = self._check_nonnegative("weight_init_std", weight_init_std)
         rng = self._init_rng
         self.params = {
@@ -73,29 +214,48 @@ class NeuralNetQ(ActionValueFunction):
             "V": rng.normal(0.0, 1.0, (n_hidden, n_actions)),
         }
 
+    def kernel_model(self) -> NeuralNetModel:
+        return ACTIVATIONS[self.activation][0](self.params["V"])
+
+    def _inputs(self, state):
+        idx, val = as_sparse(state, self.n_inputs)
+        x = np.empty(self.n_hidden)
+        nn_hidden_inputs(self.params["W"], idx, val, idx.size, x)
+        return idx, val, x
+
     def hidden(self, state: State, action: int | None = None) -> np.ndarray:
         """Hidden activations delta_k(s), shape (n_hidden,); they do not depend on the action."""
         if action is not None:
             self._check_action(action)
-        idx, val = as_sparse(state, self.n_inputs)
-        W = self.params["W"]
+        _, _, x = self._inputs(state)
         h = np.empty(self.n_hidden)
-        nn_hidden(W, idx, val, idx.size, h)
+        nn_action_values(self.kernel_model(), x, 0.0, h, np.empty(self.n_actions))
         return h
 
     def values(self, state: State) -> np.ndarray:
         """Q(s, a) for every action a, shape (n_actions,)."""
-        h = self.hidden(state)
-        return np.array([nn_action_value(self.params["V"], h, a) for a in range(self.n_actions)])
+        _, _, x = self._inputs(state)
+        q = np.empty(self.n_actions)
+        protocol.action_values(self.kernel_model(), x, 0.0, np.empty(self.n_hidden), q)
+        return q
 
     def gradient(self, state: State, action: int) -> dict[str, np.ndarray]:
-        """dQ(s, a)/dtheta of eq. 15, a dict shaped like ``params``."""
+        """dQ(s, a)/dtheta of eq. 15, a dict shaped like ``params``, from the learner's own kernels."""
         action = self._check_action(action)
-        idx, val = as_sparse(state, self.n_inputs)
+        idx, val, x = self._inputs(state)
+        model = self.kernel_model()
+        g, grad_in = np.empty(self.n_hidden), np.empty(self.n_hidden)
+        q_sa = protocol.value_and_gradient(model, x, 0.0, action, g, grad_in)
+        traces = tr_.make_traces({k: np.array(v, dtype=np.float64) for k, v in self.params.items()})
+        protocol.add_head_gradient(model, traces, action, g, q_sa)
         s = np.zeros(self.n_inputs)
         s[idx] = val
-        h = self.hidden(state)
-        V = self.params["V"]
-        g_v = np.zeros_like(V, dtype=np.float64)
-        g_v[:, action] = h
-        return {"W": np.outer(s, h * (1.0 - h) * V[:, action]), "V": g_v}
+        return {"W": np.outer(s, grad_in), "V": traces.E_head.copy()}
+
+    def _extra_state(self):
+        return {} if self.activation == "sigmoid" else {"activation": self.activation}
+
+    @classmethod
+    def _from_saved(cls, meta):
+        return cls(meta["n_inputs"], meta["n_actions"], meta["n_hidden"],
+                   activation=meta.get("activation", "sigmoid"), seed=0)  # fmt: skip

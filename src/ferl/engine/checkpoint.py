@@ -57,7 +57,7 @@ def _generator(env):
 
 def save_checkpoint(path, agent, env, records, meta) -> None:
     """Write the state of ``agent`` and ``env`` (at an episode boundary) with ``records`` and ``meta``."""
-    arrays = {f"param_{k}": v for k, v in agent.approximator.params.items()}
+    arrays = {f"param_{k}": v for k, v in agent.approximator.live_arrays().items()}
     arrays.update({f"trace_{k}": v for k, v in agent.traces._asdict().items()})
     arrays.update({f"record_{k}": np.asarray(v) for k, v in records.items()})
     meta = dict(
@@ -99,7 +99,7 @@ def check_compatible(checkpoint: Checkpoint, path, expected: dict) -> None:
 def restore_checkpoint(checkpoint: Checkpoint, agent, env, env_seed) -> None:
     """Put the saved state into a freshly built ``agent`` and ``env`` (of the same configuration)."""
     env.reset(seed=env_seed)  # rebuilds what the seed decides (the digit floor's image sets)
-    for name, array in agent.approximator.params.items():
+    for name, array in agent.approximator.live_arrays().items():
         array[...] = checkpoint.arrays[f"param_{name}"]
     for name, array in agent.traces._asdict().items():
         array[...] = checkpoint.arrays[f"trace_{name}"]

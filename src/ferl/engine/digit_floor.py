@@ -18,7 +18,7 @@ from ferl.envs.digit_floor import START_DIGIT, draw_episode_images, floor_step
 
 @kernel
 def run_digit_floor(
-    kind, head, b_action, b_hidden, scale, tr,
+    m, tr,
     next_state, reward_table, terminal_table, active_idx, active_count, choice, env_rng, max_steps,
     gamma, lam, alpha, tau0, tauk, first_episode, n_episodes, draw_first, agent_rng, work, q, ones,
     out_reward, out_steps, out_tau,
@@ -26,6 +26,7 @@ def run_digit_floor(
     """Run ``n_episodes`` episodes; returns how many finished (fewer when learning diverged).
 
     ``draw_first`` is False when the environment was just reset (its episode images already drawn).
+    ``m`` is the approximator's kernel model (``ferl.approximators.protocol``), ``tr`` the learner's traces.
     ``ones`` holds the pixel values of the active inputs (float64, at least 784 long).
     """
     n_images = active_idx.shape[1]
@@ -37,9 +38,7 @@ def run_digit_floor(
         state = START_DIGIT - 1
         idx = active_idx[state, choice[state]]
         nnz = active_count[state, choice[state]]
-        action = select_action(
-            kind, head, b_action, b_hidden, scale, tr, idx, ones, nnz, tau, agent_rng, work, q
-        )
+        action = select_action(m, tr, idx, ones, nnz, tau, agent_rng, work, q)
         if action < 0:
             return e
         total = 0.0
@@ -51,16 +50,28 @@ def run_digit_floor(
             nidx = active_idx[nstate, choice[nstate]]
             nnnz = active_count[nstate, choice[nstate]]
             next_action, delta = sarsa_step(
-                kind, head, b_action, b_hidden, scale, tr,
-                idx, ones, nnz, action, reward, terminated, nidx, ones, nnnz,
-                gamma, lam, alpha, tau, agent_rng, work, q,
-            )  # fmt: skip
+                m,
+                tr,
+                action,
+                reward,
+                terminated,
+                nidx,
+                ones,
+                nnnz,
+                gamma,
+                lam,
+                alpha,
+                tau,
+                agent_rng,
+                work,
+                q,
+            )
             if not math.isfinite(delta):
                 tr_.fold(tr, True)
                 return e
             if terminated or steps >= max_steps:
                 break
-            state, idx, nnz, action = nstate, nidx, nnnz, next_action
+            state, action = nstate, next_action
         tr_.fold(tr, True)
         out_reward[e] = total
         out_steps[e] = steps

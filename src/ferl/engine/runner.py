@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from ferl import compiled
-from ferl.agents.sarsa import DivergedError, SarsaLambda, check_env, kernel_params
+from ferl.agents.sarsa import DivergedError, SarsaLambda, check_env
 from ferl.engine.digit_floor import run_digit_floor
 from ferl.engine.visual_navigation import run_visual_navigation
 from ferl.envs.digit_floor import DigitFloorEnv
@@ -37,8 +37,7 @@ def empty_records(robot=False):
 
 
 def _learner_args(agent):
-    a = agent.approximator
-    return (a.kind, *kernel_params(a), a.scale, agent.traces)
+    return agent.approximator.kernel_model(), agent.traces
 
 
 def _schedule_args(agent, first_episode, n, reset_first):

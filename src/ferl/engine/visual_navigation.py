@@ -18,7 +18,7 @@ from ferl.envs.robot_world import robot_observe, robot_reset, robot_step, start_
 
 @kernel
 def run_visual_navigation(
-    kind, head, b_action, b_hidden, scale, tr,
+    m, tr,
     world, pose, goal, env_rng, max_steps,
     gamma, lam, alpha, tau0, tauk, first_episode, n_episodes, reset_first, agent_rng, work, q,
     idx_a, val_a, idx_b, val_b, out_reward, out_steps, out_tau, out_goal, out_collisions, out_start,
@@ -36,33 +36,41 @@ def run_visual_navigation(
             goal[0] = robot_reset(world, env_rng, pose)
         start = start_area_of(world, pose[0], pose[1])
         nnz = robot_observe(world, pose, goal[0], idx_a, val_a)
-        action = select_action(
-            kind, head, b_action, b_hidden, scale, tr, idx_a, val_a, nnz, tau, agent_rng, work, q
-        )
+        action = select_action(m, tr, idx_a, val_a, nnz, tau, agent_rng, work, q)
         if action < 0:
             return e
         total = 0.0
         steps = 0
         collisions = 0
-        cur_idx, cur_val, nxt_idx, nxt_val = idx_a, val_a, idx_b, val_b
         while True:
             reward, terminated, collided = robot_step(world, pose, goal[0], action, env_rng)
             steps += 1
             total += reward
             collisions += collided
-            nnnz = robot_observe(world, pose, goal[0], nxt_idx, nxt_val)
+            nnnz = robot_observe(world, pose, goal[0], idx_b, val_b)  # the learner keeps its own copy of s_t
             next_action, delta = sarsa_step(
-                kind, head, b_action, b_hidden, scale, tr,
-                cur_idx, cur_val, nnz, action, reward, terminated, nxt_idx, nxt_val, nnnz,
-                gamma, lam, alpha, tau, agent_rng, work, q,
-            )  # fmt: skip
+                m,
+                tr,
+                action,
+                reward,
+                terminated,
+                idx_b,
+                val_b,
+                nnnz,
+                gamma,
+                lam,
+                alpha,
+                tau,
+                agent_rng,
+                work,
+                q,
+            )
             if not math.isfinite(delta):
                 tr_.fold(tr, True)
                 return e
             if terminated or steps >= max_steps:
                 break
-            action, nnz = next_action, nnnz
-            cur_idx, cur_val, nxt_idx, nxt_val = nxt_idx, nxt_val, cur_idx, cur_val
+            action = next_action
         tr_.fold(tr, True)
         out_reward[e] = total
         out_steps[e] = steps

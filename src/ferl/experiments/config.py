@@ -14,6 +14,8 @@ Z           sqrt(N_s)       1          (none)
 tau0        0.5 (robot: 0.5 for all; grid default schedule 0.5)
 tauk        0.01 (robot: 0.01 scaled FERL, 0.002 FERL and NNRL; grid default 0.01)
 ==========  ==============  =========  =========
+
+The methods beyond the paper's three take their defaults from ``ferl.methods``, the table of methods.
 """
 
 from __future__ import annotations
@@ -26,18 +28,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ferl import methods as methods_
 from ferl.agents.traces import TRACE_TYPES
 from ferl.approximators.base import PAPER_WEIGHT_INIT_STD
+from ferl.approximators.rbm import DEFAULT_SCALE_ALPHA, resolve_scale
 
 TASKS = ("gridworld", "robot")
-METHODS = ("scaled-ferl", "ferl", "nnrl")
+METHODS = tuple(methods_.METHODS)
 DTYPES = ("float64", "float32")
 
 #: Table 1 and section 3 of the paper.
 GAMMA = {"gridworld": 0.96, "robot": 0.98}
 LAMBDA = 0.8
 HIDDEN = 20
-ROBOT_TAUK = {"scaled-ferl": 0.01, "ferl": 0.002, "nnrl": 0.002}
+ROBOT_TAUK = {name: m.robot_tauk for name, m in methods_.METHODS.items()}
 DEFAULT_TAU0 = 0.5
 GRIDWORLD_DEFAULT_TAUK = 0.01
 DEFAULT_EPISODES = {"gridworld": 10_000, "robot": 2_000}
@@ -50,7 +54,11 @@ ALWAYS_RECORDED = {"gridworld": (), "robot": ("n_goals",)}
 #: hash of ``to_dict()``), with their defaults: ``to_dict`` leaves a field out while it is at its default,
 #: so every run of an older version keeps its id and directory, and its ``run.json`` still loads
 #: (``RunConfig(**config)`` fills the default in).
-RECORDED_UNLESS_DEFAULT = {"weight_init_std": PAPER_WEIGHT_INIT_STD, "traces": "accumulating"}
+RECORDED_UNLESS_DEFAULT = {
+    "weight_init_std": PAPER_WEIGHT_INIT_STD,
+    "traces": "accumulating",
+    "scale_alpha": 0.0,
+}
 
 
 @dataclass(frozen=True)
@@ -73,6 +81,7 @@ class RunConfig:
     env_kwargs: dict = field(default_factory=dict)
     weight_init_std: float = PAPER_WEIGHT_INIT_STD  # std of the initial W (section 3: variance 0.001)
     traces: str = "accumulating"  # eligibility trace type (ferl.agents.traces)
+    scale_alpha: float = 0.0  # step size of a learned Z (ferl.approximators.rbm), 0: Z fixed at ``scale``
 
     def to_dict(self):
         """The recorded form (``run.json``, the run id): every field, those of
@@ -160,15 +169,19 @@ def resolve_config(
     env_kwargs: dict | None = None,
     weight_init_std: float = PAPER_WEIGHT_INIT_STD,
     traces: str = "accumulating",
+    scale_alpha: float | None = None,
 ) -> RunConfig:
     """Fill in the paper's settings for ``task`` and ``method`` and validate every value.
+
+    ``scale`` is a positive number or a rule of ``ferl.approximators.rbm.SCALE_RULES``; the rules are
+    resolved here into the number recorded: ``"learnable"`` records Z's starting value sqrt(N_s) and
+    ``scale_alpha``, its step size (default 0.01; ``scale_alpha > 0`` with a number learns Z from there).
 
     Raises ``ValueError`` naming the first bad parameter.
     """
     if task not in TASKS:
         raise ValueError(f"task must be one of {', '.join(TASKS)}, got {task!r}")
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    spec = methods_.method(method)
     if dtype not in DTYPES:
         raise ValueError(f"dtype must be one of {', '.join(DTYPES)}, got {dtype!r}")
     if traces not in TRACE_TYPES:
@@ -190,19 +203,23 @@ def resolve_config(
     weight_init_std = _number("weight_init_std", weight_init_std, low=0.0)
     n_inputs = n_inputs_for(task, env_kwargs)
     _check_memory(n_inputs, hidden, dtype)
-    if method == "nnrl":
-        if scale is not None:
-            raise ValueError("scale applies to the free-energy methods only, not to nnrl")
-        if bias_init_std:
-            raise ValueError("bias_init_std applies to the free-energy methods only (NNRL has no biases)")
-    elif scale is None:
-        scale = math.sqrt(n_inputs) if method == "scaled-ferl" else 1.0
-    elif scale == "sqrt_inputs":
-        scale = math.sqrt(n_inputs)
-    if scale is not None:
+    if not spec.has_scale:
+        for name, value in (("scale", scale), ("bias_init_std", bias_init_std), ("scale_alpha", scale_alpha)):
+            if value:
+                raise ValueError(f"{name} applies to the RBM methods only, not to {method} (a network)")
+        scale, scale_alpha = None, 0.0
+    else:
+        scale, learnable = resolve_scale(spec.default_scale if scale is None else scale, n_inputs, hidden)
+        if scale_alpha is None:
+            scale_alpha = DEFAULT_SCALE_ALPHA if learnable else 0.0
+        scale_alpha = _number("scale_alpha", scale_alpha, low=0.0)
+        if learnable and scale_alpha == 0.0:
+            raise ValueError("scale_alpha must be > 0 for scale='learnable' (it is Z's step size)")
         scale = _number("scale", scale, low=0.0, low_open=True)
+        if scale_alpha > 0.0 and scale < 1.0:
+            raise ValueError(f"a learned Z starts at 1 or above, got scale={scale!r}")
     if alpha is None:
-        alpha = 0.01 * scale if method == "scaled-ferl" else 0.001
+        alpha = spec.default_alpha(scale)
     alpha = _number("alpha", alpha, low=0.0, low_open=True)
     return RunConfig(
         task=task,
@@ -221,6 +238,7 @@ def resolve_config(
         env_kwargs=env_kwargs,
         weight_init_std=weight_init_std,
         traces=traces,
+        scale_alpha=scale_alpha,
     )
 
 

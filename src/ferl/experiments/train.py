@@ -18,8 +18,6 @@ from ferl.analysis.curves import plot_learning_curve
 from ferl.analysis.digit_floor import evaluate_greedy
 from ferl.analysis.robot_outcome import failed_pairs
 from ferl.analysis.robot_trajectories import policy_success, trajectory_table
-from ferl.approximators.free_energy import FreeEnergyQ
-from ferl.approximators.neural_net import NeuralNetQ
 from ferl.atomic import atomic_path
 from ferl.compiled import package_stamp
 from ferl.engine import load_kernels
@@ -29,6 +27,7 @@ from ferl.engine.runner import empty_records
 from ferl.experiments import results
 from ferl.experiments.config import RunConfig, derive_seeds
 from ferl.experiments.provenance import provenance
+from ferl.methods import method
 
 ENV_IDS = {"gridworld": "ferl/DigitFloor-v0", "robot": "ferl/VisualNavigation-v0"}
 
@@ -50,20 +49,17 @@ def make_env(config: RunConfig, **extra):
 
 
 def make_approximator(config: RunConfig, n_inputs, n_actions, init_seed):
-    if config.method == "nnrl":
-        model = NeuralNetQ(
-            n_inputs, n_actions, config.hidden, seed=init_seed, weight_init_std=config.weight_init_std
-        )
-    else:
-        model = FreeEnergyQ(
-            n_inputs,
-            n_actions,
-            config.hidden,
-            scale=config.scale,
-            seed=init_seed,
-            bias_init_std=config.bias_init_std,
-            weight_init_std=config.weight_init_std,
-        )
+    """The run's fresh approximator, built by its method (``ferl.methods``), in the run's dtype."""
+    model = method(config.method).make(
+        n_inputs,
+        n_actions,
+        config.hidden,
+        seed=init_seed,
+        scale=config.scale,
+        bias_init_std=config.bias_init_std,
+        weight_init_std=config.weight_init_std,
+        scale_alpha=config.scale_alpha,
+    )
     return model.astype(np.dtype(config.dtype))
 
 
@@ -206,6 +202,8 @@ def train(
     }
     if previous is not None:
         extra["resumed_at_episode"] = previous.episodes_done
+    if getattr(agent.approximator, "learns_scale", False):
+        extra["final_scale"] = agent.approximator.scale  # the learned Z at the end (ferl.approximators.rbm)
     if config.task == "gridworld" and diverged_at is None:
         evaluation = evaluate_greedy(agent.approximator, env)
         extra["success"] = evaluation.success

@@ -1,0 +1,104 @@
+"""The table of methods: each learning method by name, its action-value function and its Table 1 defaults.
+
+A method is an action-value function (one module of ``ferl.approximators``, whose compiled kernels the
+learner calls through ``ferl.approximators.protocol``) plus the settings a run of it gets unless told
+otherwise. ``ferl train --method``, sweeps, presets, benchmarks and reports all read this table; adding a
+method is its module and one line here.
+
+=============  ===================  ========  ============  ==============  ==========
+method         action values        Z         alpha         robot tauk      source
+=============  ===================  ========  ============  ==============  ==========
+scaled-ferl    -F/Z (free energy)   sqrt(Ns)  0.01 * Z      0.01            the paper
+ferl           -F                   1         0.001         0.002           Sallans & Hinton 2004
+nnrl           sigmoid network      none      0.001         0.002           the paper, eq. 15
+eerl           -<E> (expected)      1         0.001         0.002           Elfwing et al. 2016
+scaled-eerl    -<E>/Z               sqrt(Ns)  0.01 * Z      0.01            (the paper's scaling)
+nnrl-silu      SiLU network         none      0.001         0.002           Elfwing et al. 2018
+nnrl-dsilu     dSiLU network        none      0.001         0.002           Elfwing et al. 2018
+=============  ===================  ========  ============  ==============  ==========
+
+The new methods take the settings of the paper's method they are closest to (plain FERL's for ``eerl`` and
+the networks, scaled FERL's for ``scaled-eerl``), so that a comparison changes one thing at a time; the
+2016 and 2018 papers tuned their own settings on other tasks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ferl.approximators.base import ActionValueFunction
+from ferl.approximators.expected_energy import ExpectedEnergyQ
+from ferl.approximators.free_energy import FreeEnergyQ
+from ferl.approximators.neural_net import NeuralNetQ
+
+
+@dataclass(frozen=True)
+class Method:
+    """One learning method: how to build its approximator and its default settings."""
+
+    name: str
+    label: str  # for tables and legends
+    approximator: type[ActionValueFunction]
+    options: dict = field(default_factory=dict)  # fixed keyword arguments of the approximator
+    default_scale: float | str | None = None  # Z unless given; None: the approximator has no scale
+    scaled_alpha: bool = False  # alpha = 0.01 * Z (scaled FERL's rule of Table 1) rather than 0.001
+    robot_tauk: float = 0.002
+    summary: str = ""
+
+    @property
+    def has_scale(self) -> bool:
+        return self.default_scale is not None
+
+    def default_alpha(self, scale: float | None) -> float:
+        """Table 1's learning rate: 0.01 * Z for the scaled methods, 0.001 otherwise."""
+        return 0.01 * scale if self.scaled_alpha else 0.001
+
+    def make(self, n_inputs, n_actions, n_hidden, *, seed, scale=None, bias_init_std=0.0, weight_init_std,
+             scale_alpha=0.0) -> ActionValueFunction:  # fmt: skip
+        """A fresh approximator of this method; ``scale_alpha > 0`` learns Z, starting at ``scale``."""
+        kwargs = dict(self.options, seed=seed, weight_init_std=weight_init_std)
+        if not self.has_scale:
+            return self.approximator(n_inputs, n_actions, n_hidden, **kwargs)
+        scale = self.default_scale if scale is None else scale
+        kwargs["bias_init_std"] = bias_init_std
+        if not scale_alpha:  # a fixed Z
+            return self.approximator(n_inputs, n_actions, n_hidden, scale=scale, **kwargs)
+        model = self.approximator(n_inputs, n_actions, n_hidden, scale="learnable", scale_alpha=scale_alpha,
+                                  **kwargs)  # fmt: skip
+        if not isinstance(scale, str):
+            model.start_scale_at(scale)
+        return model
+
+
+_TABLE = (
+    Method("scaled-ferl", "scaled FERL", FreeEnergyQ, default_scale="sqrt_inputs", scaled_alpha=True,
+           robot_tauk=0.01, summary="negative free energy / sqrt(N_s) (the paper's method)"),
+    Method("ferl", "FERL", FreeEnergyQ, default_scale=1.0, summary="negative free energy, Z = 1"),
+    Method("nnrl", "NNRL", NeuralNetQ, options={"activation": "sigmoid"},
+           summary="two-layer network, sigmoid hidden nodes (eq. 15)"),
+    Method("eerl", "EERL", ExpectedEnergyQ, default_scale=1.0,
+           summary="negative expected energy of the RBM, Z = 1 (Elfwing et al. 2016)"),
+    Method("scaled-eerl", "scaled EERL", ExpectedEnergyQ, default_scale="sqrt_inputs", scaled_alpha=True,
+           robot_tauk=0.01, summary="negative expected energy / sqrt(N_s)"),
+    Method("nnrl-silu", "NNRL SiLU", NeuralNetQ, options={"activation": "silu"},
+           summary="two-layer network, SiLU hidden nodes (Elfwing et al. 2018)"),
+    Method("nnrl-dsilu", "NNRL dSiLU", NeuralNetQ, options={"activation": "dsilu"},
+           summary="two-layer network, dSiLU hidden nodes (Elfwing et al. 2018)"),
+)  # fmt: skip
+
+METHODS: dict[str, Method] = {m.name: m for m in _TABLE}
+#: The paper's three methods, in its order.
+PAPER_METHODS = ("scaled-ferl", "ferl", "nnrl")
+
+
+def method(name: str) -> Method:
+    """The method called ``name``; ``ValueError`` naming the choices otherwise."""
+    try:
+        return METHODS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {name!r}") from None
+
+
+def label(name: str) -> str:
+    """The display name of a method (the name itself for one not in the table)."""
+    return METHODS[name].label if name in METHODS else name
