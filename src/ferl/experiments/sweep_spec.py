@@ -12,7 +12,8 @@ A sweep file (the shipped presets in ``ferl/presets/*.toml`` use the same format
     [grid]                                   # optional; the cartesian product of these lists is swept
     tau0 = [0.5, 1.0, 2.0]
     tauk = [0.01, 0.001, 0.0005]
-    # alpha, gamma, lam, hidden, scale (a number or "sqrt_inputs"), dtype ("float64"/"float32"),
+    # alpha, gamma, lam, hidden, scale (a number or a rule: "sqrt_inputs", "hidden_aware", "learnable"),
+    # scale_alpha (the step size of a learned Z), dtype ("float64"/"float32"),
     # bias_init_std, weight_init_std, traces ("accumulating"/"replacing").  A single value instead of
     # a list means that one value for every run.  A key left out takes the paper's Table 1 setting of
     # each method (see ferl.experiments.config), so one file can hold all three methods with their own
@@ -24,6 +25,9 @@ A sweep file (the shipped presets in ``ferl/presets/*.toml`` use the same format
     traces = "replacing"
     [[variant]]
     episodes = [100000, 200000]              # a variant may also set the episodes (only a variant may)
+    [[variant]]
+    methods = ["scaled-ferl"]                # and restrict the methods it applies to (a subset of the
+    scale = ["sqrt_inputs", "learnable"]     # top-level methods; by default all of them)
 
     [env]                                    # optional; keyword arguments of the task's environment
     images_per_state = 20                    # a single value: used as is
@@ -34,7 +38,9 @@ The runs of a sweep are every combination of method x env point x grid point x s
 ``[[variant]]`` tables the grid points are those of each variant in turn (``[grid]`` updated by the
 variant's keys), and a run that two variants share (the baseline that every one-factor variant lists, say)
 is run once: the runs are deduplicated by run id. A variant's ``episodes`` take precedence over the
-top-level ``episodes`` (and over ``ferl reproduce --episodes``, which sets the top level).
+top-level ``episodes`` (and over ``ferl reproduce --episodes``, which sets the top level). A variant's
+``methods`` name the top-level methods it is run for (so one file can run FERL at Z = 1 beside scaled FERL
+at several scales); ``--methods`` overrides of the top level keep, of each variant, the methods it names.
 Any unknown key, wrong type or out-of-range value is rejected with ``ValueError("FILE: KEY: reason")``
 before a single run starts: the whole grid is expanded and every point goes through
 :func:`ferl.experiments.config.resolve_config`, and the environment is built once for every distinct
@@ -64,10 +70,10 @@ TOP_LEVEL_KEYS = ("task", "methods", "runs", "seeds", "episodes", "description",
 #: Keys of ``[grid]``, in the order they are expanded (the order in the file does not matter).
 GRID_KEYS = (
     "tau0", "tauk", "alpha", "gamma", "lam", "hidden", "scale", "dtype", "bias_init_std", "weight_init_std",
-    "traces",
+    "traces", "scale_alpha",
 )  # fmt: skip
-#: Keys of a ``[[variant]]`` table: the grid keys and the number of episodes.
-VARIANT_KEYS = (*GRID_KEYS, "episodes")
+#: Keys of a ``[[variant]]`` table: the grid keys, the number of episodes and the methods it applies to.
+VARIANT_KEYS = (*GRID_KEYS, "episodes", "methods")
 RUN_ID_LENGTH = 12
 #: A sweep of more runs than this needs a confirmation (``ferl sweep --yes``): the paper's largest study
 #: has 540 runs, so a bigger grid is more likely a typo than a plan.
@@ -114,14 +120,26 @@ class SweepSpec:
         """The grid tables to expand: ``[grid]``, or ``[grid]`` updated by each variant in turn."""
         if not self.variants:
             return [dict(self.grid)]
-        return [{**self.grid, **variant} for variant in self.variants]
+        return [
+            {**self.grid, **{k: v for k, v in variant.items() if k != "methods"}} for variant in self.variants
+        ]
+
+    def variant_methods(self):
+        """Per grid table of :meth:`grids`, the methods it is run for (a variant's ``methods`` among the
+        sweep's, in the sweep's order)."""
+        if not self.variants:
+            return [self.methods]
+        return [tuple(m for m in self.methods if m in v.get("methods", self.methods)) for v in self.variants]
 
     @property
     def n_runs(self):
         """The runs of the sweep, counting a run that several variants share once per variant."""
         env = math.prod(len(v) for v in self.env.values())
-        points = sum(math.prod(len(v) for v in grid.values()) for grid in self.grids())
-        return len(self.methods) * len(self.seeds) * env * points
+        points = sum(
+            len(methods) * math.prod(len(v) for v in grid.values())
+            for grid, methods in zip(self.grids(), self.variant_methods(), strict=True)
+        )
+        return len(self.seeds) * env * points
 
 
 def _err(source, key, message):
@@ -213,13 +231,17 @@ def parse_sweep_spec(data: dict, source="<sweep>") -> SweepSpec:
     variants = tuple(
         _parse_table(v, f"variant[{i}]", source, allowed=VARIANT_KEYS) for i, v in enumerate(variants)
     )
+    methods = _parse_methods(data["methods"], source)
     for i, variant in enumerate(variants):
+        for m in variant.get("methods", ()):
+            if m not in methods:
+                raise _err(source, f"variant[{i}].methods", f"{m!r} is not one of the sweep's methods")
         for episodes in variant.get("episodes", ()):
             if not _is_int(episodes) or episodes < 1:
                 raise _err(source, f"variant[{i}].episodes", f"must be a positive integer, got {episodes!r}")
     return SweepSpec(
         task=data["task"],
-        methods=_parse_methods(data["methods"], source),
+        methods=methods,
         seeds=_parse_seeds(data, source),
         episodes=_parse_episodes(data.get("episodes"), source),
         grid=_parse_table(data.get("grid", {}), "grid", source, allowed=GRID_KEYS),
@@ -298,7 +320,9 @@ def expand_spec(spec: SweepSpec, *, check_envs=True) -> list[RunConfig]:
     configs, seen = [], set()
     for method in spec.methods:
         for env_point in env_points:
-            for variant, grid in zip(variants, spec.grids(), strict=True):
+            for variant, grid, methods in zip(variants, spec.grids(), spec.variant_methods(), strict=True):
+                if method not in methods:
+                    continue
                 for grid_point in _points(grid):
                     episodes = grid_point.pop("episodes", spec.episodes)
                     for seed in spec.seeds:
