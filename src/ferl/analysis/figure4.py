@@ -156,8 +156,13 @@ def plot_figure4(runs, path, block=100):
     groups = group(grid_runs(runs), lambda r: (r.method, r.schedule))
     methods = ordered_methods(r.method for r in grid_runs(runs))
     with matplotlib.rc_context(STYLE):
-        fig = Figure(figsize=(4.6 * len(methods), 4.6), layout="constrained")
-        axes = fig.subplots(1, len(methods), sharex=True, sharey=True, squeeze=False)[0]
+        columns = min(len(methods), 4)  # the paper's three in one row; more methods in rows of four
+        rows = math.ceil(len(methods) / columns)
+        fig = Figure(figsize=(4.6 * columns, 4.2 * rows + 0.4), layout="constrained")
+        grid = fig.subplots(rows, columns, sharex=True, sharey=True, squeeze=False)
+        axes = grid.ravel()[: len(methods)]
+        for ax in grid.ravel()[len(methods) :]:
+            ax.remove()
         legend = {}
         for ax, method in zip(axes, methods, strict=True):
             counts = set()
@@ -178,7 +183,8 @@ def plot_figure4(runs, path, block=100):
             episode_axis(ax)
             ax.set_ylim(-0.1, 1.1)
             ax.grid(alpha=0.3)
-        axes[0].set_ylabel(f"average reward per {block} episodes")
+        for ax in grid[:, 0]:
+            ax.set_ylabel(f"average reward per {block} episodes")
         keys = sorted(legend, key=schedule_key)
         fig.legend(
             [legend[k] for k in keys],

@@ -24,6 +24,7 @@ from matplotlib.figure import Figure
 from scipy import stats
 
 from ferl.analysis import paper_values as pv
+from ferl.analysis import report_parts
 from ferl.analysis.report_parts import (
     DPI,
     STYLE,
@@ -32,6 +33,9 @@ from ferl.analysis.report_parts import (
     comparison_table,
     episode_axis,
     group,
+    label,
+    method_color,
+    method_key,
     n_goals,
     ordered_methods,
     robot_runs,
@@ -39,7 +43,7 @@ from ferl.analysis.report_parts import (
     section,
 )
 
-METHOD_COLORS = {"scaled-ferl": "tab:red", "ferl": "tab:blue", "nnrl": "tab:green"}
+METHOD_COLORS = report_parts.METHOD_COLORS
 FAIL_FACTOR = 3.0
 FINAL_EPISODES = 100
 
@@ -85,14 +89,14 @@ def _curves(ax, groups, g, methods, block):
             continue
         mat = block_matrix(groups[(m, g)], "steps", block)
         x = (np.arange(mat.shape[1]) + 1) * block
-        color = METHOD_COLORS.get(m, "gray")
+        color = method_color(m)
         ax.plot(
             x,
             np.nanmean(mat, axis=0),
             color=color,
             lw=1.6,
             marker="o" if mat.shape[1] < 3 else None,  # a curve of one or two blocks is a point or two
-            label=f"{pv.METHOD_LABELS.get(m, m)} (n={mat.shape[0]})",
+            label=f"{label(m)} (n={mat.shape[0]})",
         )
         low, high = np.nanpercentile(mat, [25, 75], axis=0)
         ax.fill_between(x, low, high, color=color, alpha=0.15, lw=0)
@@ -150,8 +154,8 @@ def draw_figure7(groups, finals, block=100):
                 width,
                 yerr=[np.std(v) for v in vals],
                 capsize=3,
-                color=METHOD_COLORS.get(m, "gray"),
-                label=pv.METHOD_LABELS.get(m, m),
+                color=method_color(m),
+                label=label(m),
             )
         bar.set_xticks(range(len(goals)), [str(g) for g in goals])
         bar.set_xlabel("number of goals")
@@ -173,8 +177,8 @@ def welch_rows(groups, finals):
     """Welch t-tests of scaled FERL against each other method per goal setting, as comparison rows."""
     rows = []
     for m, g in groups:
-        if m == "scaled-ferl" or ("scaled-ferl", g) not in finals:
-            continue
+        if m == "scaled-ferl" or m not in pv.METHODS or ("scaled-ferl", g) not in finals:
+            continue  # the paper's claims are about its own methods; the others: the extended comparison
         base, other = finals[("scaled-ferl", g)], finals[(m, g)]
         t, p = welch(base, other)
         better = np.mean(base) < np.mean(other)
@@ -196,8 +200,8 @@ def welch_rows(groups, finals):
                     "differs: scaled FERL worse" if significant else "differs: not significant at p < 0.001"
                 )
             )
-        label = f"{_goals_label(g)}: scaled FERL vs {pv.METHOD_LABELS.get(m, m)}"
-        rows.append((g, comparison(label, paper, ours, v, "3.2")))
+        quantity = f"{_goals_label(g)}: scaled FERL vs {label(m)}"
+        rows.append((g, comparison(quantity, paper, ours, v, "3.2")))
     return [row for _, row in sorted(rows, key=lambda r: r[0])]
 
 
@@ -214,14 +218,14 @@ def figure7_section(runs, figure_dir, block=100):
     finals = {k: [final_steps(r) for r in v] for k, v in groups.items()}
     figure = plot_figure7(groups, finals, Path(figure_dir) / "figure7.png", block) if figure_dir else None
     info_rows, fail_rows = [], []
-    for m, g in sorted(groups, key=lambda k: (k[1], pv.METHODS.index(k[0]) if k[0] in pv.METHODS else 9)):
+    for m, g in sorted(groups, key=lambda k: (k[1], method_key(k[0]))):
         vals = np.array(finals[(m, g)])
         limit = failure_threshold(finals.get(("scaled-ferl", g), []))
         failed = sum(run_failed(r, v, limit) for r, v in zip(groups[(m, g)], vals, strict=True))
         info_rows.append(
             [
                 str(g),
-                pv.METHOD_LABELS.get(m, m),
+                label(m),
                 str(vals.size),
                 f"{vals.mean():.1f}",
                 f"{vals.std():.1f}",
@@ -236,7 +240,7 @@ def figure7_section(runs, figure_dir, block=100):
             v = pv.verdict(rate, failed / vals.size, pv.rate_tolerance(rate, vals.size))
             fail_rows.append(
                 comparison(
-                    f"{_goals_label(g)}, {pv.METHOD_LABELS.get(m, m)}: failed runs",
+                    f"{_goals_label(g)}, {label(m)}: failed runs",
                     f"{paper}/{n_paper}",
                     f"{failed}/{vals.size}",
                     v,

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ferl import methods as methods_
+
 
 @dataclass(frozen=True)
 class PaperValue:
@@ -20,8 +22,10 @@ class PaperValue:
     quote: str
 
 
-METHODS = ("scaled-ferl", "ferl", "nnrl")
-METHOD_LABELS = {"scaled-ferl": "scaled FERL", "ferl": "FERL", "nnrl": "NNRL"}
+#: The paper's three methods, in its order (ferl.methods.PAPER_METHODS); the paper's values below are about
+#: these only. METHOD_LABELS names every method of ferl.methods, the paper's and those after it.
+METHODS = methods_.PAPER_METHODS
+METHOD_LABELS = {name: m.label for name, m in methods_.METHODS.items()}
 
 TAU0S = PaperValue(
     (0.5, 1.0, 2.0), "3", "we tested ... action selection with tau0 set to 0.5, 1, and 2 and tauk set to ..."

@@ -18,9 +18,17 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
-from ferl.analysis import figure4, figure5, figure6, figure7, figure8, figure9
+from ferl.analysis import extended, figure4, figure5, figure6, figure7, figure8, figure9
 from ferl.analysis import paper_values as pv
-from ferl.analysis.report_parts import grid_runs, n_goals, robot_runs, section
+from ferl.analysis.report_parts import (
+    grid_runs,
+    is_paper_setting,
+    label,
+    method_key,
+    n_goals,
+    robot_runs,
+    section,
+)
 from ferl.experiments import results
 
 REPORT_DIR = "report"
@@ -96,14 +104,14 @@ def load_runs(out_dir):
 def overview_section(runs, problems):
     counts = Counter((r.task, r.method) for r in runs)
     rows = []
-    for (task, method), n in sorted(counts.items()):
+    for (task, method), n in sorted(counts.items(), key=lambda kv: (kv[0][0], method_key(kv[0][1]))):
         members = [r for r in runs if (r.task, r.method) == (task, method)]
         settings = {r.schedule for r in members} if task == "gridworld" else {n_goals(r) for r in members}
         eps = sorted({r.n_episodes for r in members})
         rows.append(
             [
                 task,
-                pv.METHOD_LABELS.get(method, method),
+                label(method),
                 str(n),
                 str(len(settings)),
                 ", ".join(f"{e:,}" for e in eps),
@@ -125,6 +133,12 @@ def overview_section(runs, problems):
     if sources:
         text.append("Digit images from: " + "; ".join(sources) + ".")
     text += [f"Left out: {p}" for p in problems]
+    others = sum(not is_paper_setting(r) for r in runs)
+    if others:
+        text.append(
+            f"{others} runs at other hidden nodes K or scale Z than their method's own: in the scale study "
+            "section only."
+        )
     if not grid_runs(runs) or not robot_runs(runs):
         shown = "robot navigation (Figures 7-9)" if not grid_runs(runs) else "digit floor (Figures 4-6)"
         text.append(f"Only the {shown} sections: the other task has no runs here.")
@@ -138,7 +152,7 @@ def overview_section(runs, problems):
 def compute_table(runs):
     """Per task and method: the learning time and steps of the runs, and the CPUs they ran on."""
     rows = []
-    for task, method in sorted({(r.task, r.method) for r in runs}):
+    for task, method in sorted({(r.task, r.method) for r in runs}, key=lambda k: (k[0], method_key(k[1]))):
         members = [r for r in runs if (r.task, r.method) == (task, method)]
         wall = sum(float(r.summary.get("wall_seconds") or 0.0) for r in members)
         steps = sum(int(r.summary.get("total_steps") or 0) for r in members)
@@ -146,7 +160,7 @@ def compute_table(runs):
         rows.append(
             [
                 task,
-                pv.METHOD_LABELS.get(method, method),
+                label(method),
                 f"{wall / 3600:.2f} h",
                 f"{steps:,}",
                 f"{steps / wall:,.0f}" if wall > 0 else "-",
@@ -174,8 +188,13 @@ def build_sections(runs, figure_dir=None):
     """The report's sections; PNGs go into ``figure_dir`` (``None``: numbers only, no figures).
 
     The sections of a task (digit floor: Figures 4-6 and the success rates; robot: Figures 7-9) are left out
-    when the runs hold none of that task.
+    when the runs hold none of that task. The paper's figures use the runs at K = 20 and their method's own
+    Z (``report_parts.is_paper_setting``); the others are in the scale study section
+    (:mod:`ferl.analysis.extended`), which appears when there are such runs, as does the extended
+    comparison when there are runs of methods beyond the paper's three.
     """
+    everything = runs
+    runs = [r for r in everything if is_paper_setting(r)]
     sections = []
     if grid_runs(runs):
         sections += [
@@ -190,6 +209,11 @@ def build_sections(runs, figure_dir=None):
             figure8.figure8_section(runs, figure_dir),
             figure9.figure9_section(runs, figure_dir),
         ]
+    for task in ("gridworld", "robot"):
+        if extended.has_new_methods([r for r in runs if r.task == task]):
+            sections.append(extended.extended_section(runs, figure_dir, task))
+    if extended.has_scale_study(everything):
+        sections.append(extended.scale_section(everything, figure_dir))
     return sections
 
 

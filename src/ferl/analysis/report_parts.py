@@ -17,7 +17,7 @@ import matplotlib
 import matplotlib.ticker
 import numpy as np
 
-from ferl.analysis import paper_values as pv
+from ferl import methods as methods_
 from ferl.analysis.curves import block_means
 
 DPI = 110
@@ -43,15 +43,79 @@ def pct(x):
 
 
 # --- methods ------------------------------------------------------------------------------------------------
+#: Matplotlib's tab10 colours in the order of the table of methods: the paper's three keep the red, blue and
+#: green of Figure 7, the methods after them the next colours.
+_TAB10 = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink",
+          "tab:olive", "tab:cyan")  # fmt: skip
+METHOD_COLORS = {name: _TAB10[i % len(_TAB10)] for i, name in enumerate(methods_.METHODS)}
+
+
 def ordered_methods(present):
-    """The methods in ``present`` in the paper's order (scaled FERL, FERL, NNRL), unknown ones after."""
+    """The methods in ``present`` in the order of ferl.methods (the paper's three first: scaled FERL, FERL,
+    NNRL; then EERL, scaled EERL, the SiLU and dSiLU networks), unknown ones after."""
     present = set(present)
-    return [m for m in pv.METHODS if m in present] + sorted(present - set(pv.METHODS))
+    return [m for m in methods_.METHODS if m in present] + sorted(present - set(methods_.METHODS))
+
+
+def method_key(method):
+    """Sort key of a method name: its place in ferl.methods, unknown names after."""
+    names = list(methods_.METHODS)
+    return (names.index(method), "") if method in names else (len(names), str(method))
 
 
 def label(method):
-    """The paper's name of a method ('scaled FERL', 'FERL', 'NNRL')."""
-    return pv.METHOD_LABELS.get(method, method)
+    """The display name of a method ('scaled FERL', 'FERL', 'NNRL', 'EERL', ...: ferl.methods.label)."""
+    return methods_.label(method)
+
+
+def method_color(method):
+    """The colour of a method in every figure; gray for a name not in ferl.methods."""
+    return METHOD_COLORS.get(method, "gray")
+
+
+def is_paper_method(method):
+    return method in methods_.PAPER_METHODS
+
+
+# --- scale settings -----------------------------------------------------------------------------------------
+def _n_inputs(run):
+    from ferl.experiments.config import n_inputs_for
+
+    return n_inputs_for(run.config["task"], run.config.get("env_kwargs", {}))
+
+
+def scale_rule(run):
+    """The Z rule of a run, as the scale study names it: 'none' (a network), '1', 'sqrt_inputs',
+    'hidden_aware' (sqrt(N_s) K / 20, K != 20), 'learnable' (from sqrt(N_s)), 'learnable from Z0' or Z."""
+    config = run.config
+    scale, step = config.get("scale"), float(config.get("scale_alpha") or 0.0)
+    if scale is None:
+        return "none"
+    root = math.sqrt(_n_inputs(run))
+    hidden = int(config.get("hidden", 20))
+    if step > 0:
+        return "learnable" if math.isclose(scale, root) else f"learnable from {scale:g}"
+    if math.isclose(scale, 1.0):
+        return "1"
+    if math.isclose(scale, root):
+        return "sqrt_inputs"
+    if math.isclose(scale, root * hidden / 20):
+        return "hidden_aware"
+    return f"{scale:g}"
+
+
+def is_paper_setting(run):
+    """Whether a run has its method's own K (20) and Z (the method's default, fixed): the runs the paper's
+    figures and the extended comparison are about; the others belong to the scale study."""
+    config = run.config
+    spec = methods_.METHODS.get(config["method"])
+    if int(config.get("hidden", 20)) != 20 or float(config.get("scale_alpha") or 0.0) > 0:
+        return False
+    if spec is None or not spec.has_scale:
+        return True
+    default = spec.default_scale
+    rule = scale_rule(run)
+    return rule == default if isinstance(default, str) else math.isclose(config["scale"], default)
 
 
 # --- runs ---------------------------------------------------------------------------------------------------

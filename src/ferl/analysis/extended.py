@@ -1,0 +1,363 @@
+"""Two report sections beyond the paper: the scale study and the extended comparison of methods.
+
+* The **scale study** (``ferl/presets/gridworld-scale.toml``; the paper's section 4 leaves it for future
+  work): runs at other hidden nodes K than 20, with a learned Z, or with several values of Z for one method.
+  One row per task setting (schedule or goals), K, Z rule and method: success rate, the first episode at
+  which the 100-episode average reward, averaged over the runs, reaches :data:`CLOSE_TO_ONE` (digit floor),
+  final steps and reward with their run-to-run spread, the learned Z at the end. Its figure: success rate and
+  final steps against K, a line per Z rule, a panel per setting.
+* The **extended comparison** (``gridworld-extended.toml``, ``robot-extended.toml``): the methods that
+  followed the paper (``ferl.methods``: EERL, scaled EERL, the SiLU and dSiLU networks) beside the paper's,
+  at each method's own settings (K = 20, its default Z), with the same measures; a figure of learning curves
+  per setting, a line per method. The paper has numbers for its own three methods only, so these tables
+  carry no verdict.
+
+Both take the finished runs (:class:`ferl.analysis.report.Run`) and a folder for the PNGs and return section
+dicts (:mod:`ferl.analysis.report_parts`).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+
+from ferl.analysis.figure4 import schedule_key, schedule_label
+from ferl.analysis.report_parts import (
+    DPI,
+    STYLE,
+    block_matrix,
+    episode_axis,
+    group,
+    is_paper_method,
+    is_paper_setting,
+    label,
+    lengths,
+    method_color,
+    method_key,
+    n_goals,
+    ordered_methods,
+    pct,
+    save_figure,
+    scale_rule,
+    section,
+)
+
+#: "Episodes to average reward 0.95": the first 100-episode block whose mean over the runs is at least this.
+CLOSE_TO_ONE = 0.95
+BLOCK = 100
+RULE_ORDER = ("1", "sqrt_inputs", "hidden_aware", "learnable", "none")
+RULE_MARKERS = {"1": "s", "sqrt_inputs": "o", "hidden_aware": "^", "learnable": "D", "none": "x"}
+TASK_NAMES = {"gridworld": "digit floor", "robot": "robot navigation"}
+
+
+# --- shared measures ----------------------------------------------------------------------------------------
+def setting(run):
+    """The task setting a run belongs to: its schedule (digit floor) or its number of goals (robot)."""
+    return run.schedule if run.task == "gridworld" else n_goals(run)
+
+
+def setting_label(task, value):
+    if task == "gridworld":
+        return schedule_label(value)
+    return f"{value} goal{'s' if value != 1 else ''}"
+
+
+def _setting_cells(task, value):
+    return [f"{value[0]:g}", f"{value[1]:g}"] if task == "gridworld" else [str(value)]
+
+
+def _setting_headers(task):
+    return ["τ0", "τk"] if task == "gridworld" else ["goals"]
+
+
+def _setting_key(task, value):
+    return schedule_key(value) if task == "gridworld" else (value,)
+
+
+def _spread(values, digits=1):
+    """'12.3 ± 4.5 (8.0–20.1)': mean ± std over runs and the range; '—' for none."""
+    values = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if not values.size:
+        return "—"
+    f = f"{{:.{digits}f}}"
+    text = f"{f.format(values.mean())} ± {f.format(values.std())}"
+    return text + (f" ({f.format(values.min())}–{f.format(values.max())})" if values.size > 1 else "")
+
+
+def _success(members):
+    """'k/n (p%)' of run.json ``success``; '—' when no run records it."""
+    recorded = [r.summary["success"] for r in members if "success" in r.summary]
+    if not recorded:
+        return "—", math.nan
+    k, n = sum(bool(s) for s in recorded), len(recorded)
+    return f"{k}/{n} ({pct(k / n)})", k / n
+
+
+def episodes_to_reward(members, threshold=CLOSE_TO_ONE, block=BLOCK):
+    """First episode (end of a ``block``) at which the mean over the runs of the block-average reward
+    reaches ``threshold``; NaN when it never does."""
+    members = [r for r in members if r.n_episodes]
+    if not members:
+        return math.nan
+    mat = block_matrix(members, "reward", block)
+    with np.errstate(all="ignore"):
+        mean = np.nanmean(mat, axis=0) if mat.size else np.array([])
+    hit = np.flatnonzero(mean >= threshold)
+    return float((hit[0] + 1) * block) if hit.size else math.nan
+
+
+def _episodes_cell(value):
+    return "not reached" if not math.isfinite(value) else f"{value:,.0f}"
+
+
+def _final(members, key):
+    return [float(r.summary[key]) for r in members if r.summary.get(key) is not None]
+
+
+def _diverged(members):
+    return str(sum(bool(r.summary.get("diverged")) for r in members))
+
+
+# --- the scale study ----------------------------------------------------------------------------------------
+def is_scale_run(run):
+    """A run at another K than 20 or with a learned Z (or any Z other than its method's own)."""
+    return not is_paper_setting(run)
+
+
+def has_scale_study(runs):
+    """Whether the runs hold a scale study: a run with K != 20, a learned Z, or several Z for one method."""
+    if any(is_scale_run(r) for r in runs):
+        return True
+    scales = {}
+    for r in runs:
+        if r.config.get("scale") is not None:
+            scales.setdefault((r.task, r.method), set()).add(float(r.config["scale"]))
+    return any(len(v) > 1 for v in scales.values())
+
+
+def _rule_key(rule):
+    return (RULE_ORDER.index(rule), "") if rule in RULE_ORDER else (len(RULE_ORDER), rule)
+
+
+def scale_cells(runs):
+    """``{(task, setting, K, Z rule, method): runs}`` of the scale study, in the order of its table."""
+    cells = group(runs, lambda r: (r.task, setting(r), int(r.config["hidden"]), scale_rule(r), r.method))
+    return {
+        k: cells[k]
+        for k in sorted(
+            cells, key=lambda k: (k[0], _setting_key(k[0], k[1]), k[2], _rule_key(k[3]), method_key(k[4]))
+        )
+    }
+
+
+def _line_name(method, rule):
+    return (
+        f"{label(method)}, Z {'= ' + rule if rule in ('1',) else rule}" if rule != "none" else label(method)
+    )
+
+
+def plot_scale_study(cells, path):
+    """Success rate and mean final steps against K, a line per (method, Z rule), a column per setting."""
+    settings = sorted({(k[0], k[1]) for k in cells}, key=lambda s: (s[0], _setting_key(*s)))
+    lines = sorted({(k[4], k[3]) for k in cells}, key=lambda x: (_rule_key(x[1]), method_key(x[0])))
+    hiddens = sorted({k[2] for k in cells})
+    with matplotlib.rc_context(STYLE):
+        fig = Figure(figsize=(4.4 * len(settings), 7.4), layout="constrained")
+        axes = fig.subplots(2, len(settings), sharex=True, squeeze=False)
+        handles = {}
+        for col, (task, value) in enumerate(settings):
+            top, bottom = axes[0, col], axes[1, col]
+            for method, rule in lines:
+                ks = [h for h in hiddens if (task, value, h, rule, method) in cells]
+                if not ks:
+                    continue
+                members = [cells[(task, value, h, rule, method)] for h in ks]
+                xs = [hiddens.index(h) for h in ks]
+                rates = [_success(m)[1] for m in members]
+                steps = [np.mean(_final(m, "final_mean_steps") or [math.nan]) for m in members]
+                style = {"color": method_color(method), "marker": RULE_MARKERS.get(rule, "v"), "lw": 1.4}
+                (line,) = top.plot(xs, rates, **style)
+                bottom.plot(xs, steps, **style)
+                handles.setdefault(_line_name(method, rule), line)
+            top.set_title(f"{TASK_NAMES.get(task, task)}: {setting_label(task, value)}")
+            top.set_ylim(-0.05, 1.05)
+            top.grid(alpha=0.3)
+            bottom.grid(alpha=0.3)
+            bottom.set_xticks(range(len(hiddens)), [str(h) for h in hiddens])
+            bottom.set_xlabel("hidden nodes K")
+        axes[0, 0].set_ylabel("success rate")
+        axes[1, 0].set_ylabel("final steps (mean over runs)")
+        fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+                   ncol=min(len(handles), 4), frameon=False)  # fmt: skip
+        fig.suptitle("Scale study: success and final steps against K, per Z rule")
+        save_figure(fig, path, DPI)
+    return path
+
+
+def scale_section(runs, figure_dir):
+    title = "Scale study: hidden nodes K and the scale Z"
+    if not has_scale_study(runs):
+        return section(title, skipped="no runs at other K or Z than their method's own")
+    cells = scale_cells(runs)
+    figure = plot_scale_study(cells, Path(figure_dir) / "scale_study.png") if figure_dir else None
+    tables = []
+    for task in sorted({k[0] for k in cells}):
+        rows = []
+        for (t, value, hidden, rule, method), members in cells.items():
+            if t != task:
+                continue
+            episodes = episodes_to_reward(members) if task == "gridworld" else math.nan
+            learned = _final(members, "final_scale")
+            rows.append([
+                *_setting_cells(task, value), str(hidden), rule, label(method), str(len(members)),
+                _success(members)[0],
+                _episodes_cell(episodes) if task == "gridworld" else "—",
+                _spread(_final(members, "final_mean_steps")),
+                _spread(_final(members, "final_mean_reward"), 3),
+                _spread(learned, 2) if learned else "—",
+                _diverged(members),
+            ])  # fmt: skip
+        tables.append({
+            "caption": f"Scale study, {TASK_NAMES.get(task, task)}: per setting, K and Z rule",
+            "headers": [*_setting_headers(task), "K", "Z rule", "method", "runs", "success",
+                        f"episodes to reward {CLOSE_TO_ONE}", "final steps", "final reward", "learned Z",
+                        "diverged"],
+            "rows": rows,
+        })  # fmt: skip
+    text = [
+        "The scale study (ferl/presets/gridworld-scale.toml; the paper's section 4 leaves the choice of Z "
+        "for K other than 20 to future work). Z rules: 1 (plain FERL, Q = -F), sqrt_inputs (Z = sqrt(N_s), "
+        "the paper's scaled FERL), hidden_aware (Z = sqrt(N_s) K / 20, equal to sqrt_inputs at K = 20), "
+        "learnable (Z learned from sqrt(N_s); 'learned Z' is its value at the end, run.json final_scale).",
+        f"Success: run.json `success`. Episodes to reward {CLOSE_TO_ONE}: the first {BLOCK}-episode block "
+        "at which the block-average reward, averaged over the cell's runs, reaches it. Final steps and "
+        "reward: the last 100 episodes of each run, mean ± std over runs (range in brackets).",
+        f"Episodes per run: {lengths(runs)}. Runs that differ in other settings (alpha, traces, ...) but "
+        "share the task setting, K, Z rule and method are pooled in one row.",
+    ]
+    if any(is_scale_run(r) for r in runs):
+        text.append(
+            "Runs at other K or Z than their method's own appear here only: the paper's figures above use "
+            "the runs at K = 20 and the method's own Z."
+        )
+    return section(title, text, figure, tables)
+
+
+# --- the extended comparison --------------------------------------------------------------------------------
+def has_new_methods(runs):
+    return any(not is_paper_method(r.method) for r in runs)
+
+
+def plot_extended(task, groups, path, block=BLOCK):
+    """Learning curves per setting (a panel each), a line per method: reward (digit floor), steps (robot)."""
+    settings = sorted({s for _, s in groups}, key=lambda s: _setting_key(task, s))
+    methods = ordered_methods(m for m, _ in groups)
+    column = "reward" if task == "gridworld" else "steps"
+    columns = min(len(settings), 3)
+    rows = math.ceil(len(settings) / columns)
+    with matplotlib.rc_context(STYLE):
+        fig = Figure(figsize=(4.6 * columns, 3.6 * rows + 0.8), layout="constrained")
+        grid = fig.subplots(rows, columns, sharex=True, sharey=True, squeeze=False)
+        for ax in grid.ravel()[len(settings) :]:
+            ax.remove()
+        handles = {}
+        for ax, value in zip(grid.ravel(), settings, strict=False):
+            for m in methods:
+                members = [r for r in groups.get((m, value), []) if r.n_episodes]
+                if not members:
+                    continue
+                mat = block_matrix(members, column, block)
+                x = (np.arange(mat.shape[1]) + 1) * block
+                with np.errstate(all="ignore"):
+                    mean, std = np.nanmean(mat, axis=0), np.nanstd(mat, axis=0)
+                marker = "o" if mat.shape[1] < 3 else None  # one or two blocks: points
+                ls = "-" if is_paper_method(m) else "--"
+                (line,) = ax.plot(x, mean, color=method_color(m), lw=1.5, marker=marker, ls=ls)
+                ax.fill_between(x, mean - std, mean + std, color=method_color(m), alpha=0.08, lw=0)
+                handles.setdefault(label(m), line)
+            ax.set_title(setting_label(task, value))
+            ax.grid(alpha=0.3)
+            episode_axis(ax)
+            if task == "robot":
+                ax.set_yscale("log")
+        for ax in grid[-1, :]:
+            ax.set_xlabel("episode")
+        for ax in grid[:, 0]:
+            ax.set_ylabel(
+                f"{'average reward' if task == 'gridworld' else 'steps to goal'} per {block} episodes"
+            )
+        fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+                   ncol=min(len(handles), 7), frameon=False)  # fmt: skip
+        fig.suptitle(
+            f"Extended comparison, {TASK_NAMES[task]}: mean over runs "
+            "(shaded ±1 std; dashed: methods after the paper)"
+        )
+        save_figure(fig, path, DPI)
+    return path
+
+
+def extended_section(runs, figure_dir, task):
+    """The extended comparison on ``task``: every method at its own settings, the paper's and the new."""
+    title = f"Extended comparison, {TASK_NAMES[task]}: the methods after the paper"
+    members = [r for r in runs if r.task == task and is_paper_setting(r)]
+    if not has_new_methods(members):
+        return section(title, skipped=f"no {TASK_NAMES[task]} runs of a method beyond the paper's three")
+    groups = group(members, lambda r: (r.method, setting(r)))
+    path = Path(figure_dir) / f"extended_{task}.png" if figure_dir else None
+    figure = plot_extended(task, groups, path) if figure_dir else None
+    rows = []
+    for m, value in sorted(groups, key=lambda k: (_setting_key(task, k[1]), method_key(k[0]))):
+        cell = groups[(m, value)]
+        rows.append([
+            *_setting_cells(task, value), label(m), "paper" if is_paper_method(m) else "after the paper",
+            str(len(cell)), _success(cell)[0],
+            *([_episodes_cell(episodes_to_reward(cell))] if task == "gridworld" else []),
+            _spread(_final(cell, "final_mean_reward"), 3), _spread(_final(cell, "final_mean_steps")),
+            _diverged(cell),
+        ])  # fmt: skip
+    per_setting = {
+        "caption": "Per setting and method: success, final reward and steps (mean ± std over runs, range)",
+        "headers": [*_setting_headers(task), "method", "", "runs", "success",
+                    *([f"episodes to reward {CLOSE_TO_ONE}"] if task == "gridworld" else []),
+                    "final reward", "final steps", "diverged"],
+        "rows": rows,
+    }  # fmt: skip
+    overall = []
+    for m in ordered_methods(r.method for r in members):
+        cells = {v: groups[(mm, v)] for mm, v in groups if mm == m}
+        rates = {v: _success(c)[1] for v, c in cells.items()}
+        known = {v: x for v, x in rates.items() if math.isfinite(x)}
+        best = max(known.values()) if known else math.nan
+        at = [
+            setting_label(task, v)
+            for v in sorted(known, key=lambda v: _setting_key(task, v))
+            if known[v] == best
+        ]
+        per_run = [r for c in cells.values() for r in c]
+        overall.append([
+            label(m), str(len(cells)), str(len(per_run)),
+            pct(float(np.mean(list(known.values())))) if known else "—",
+            f"{pct(best)} ({'; '.join(at[:3])}{'; …' if len(at) > 3 else ''})" if known else "—",
+            _spread(_final(per_run, "final_mean_steps")),
+        ])  # fmt: skip
+    summary = {
+        "caption": "Per method over its settings: mean and best success rate, final steps of every run",
+        "headers": ["method", "settings", "runs", "mean success", "best success (at)", "final steps"],
+        "rows": overall,
+    }
+    new = [label(m) for m in ordered_methods(r.method for r in members) if not is_paper_method(m)]
+    text = [
+        f"Methods after the paper here: {', '.join(new)} (ferl.methods; docs/methods.md), beside the "
+        "paper's methods present, each at its own settings (K = 20 and the method's own Z; other runs are in "
+        "the scale study). The paper reports numbers for its own three methods only, so there is no verdict "
+        "here.",
+        "Run-to-run spread: mean ± std over runs with the range in brackets, of each run's last-100-episode "
+        "mean; success: run.json `success`"
+        + (f"; episodes to reward {CLOSE_TO_ONE} as in the scale study." if task == "gridworld" else "."),
+        f"Episodes per run: {lengths(members)}.",
+    ]
+    return section(title, text, figure, [per_setting, summary])
