@@ -316,13 +316,14 @@ def startup(label, method, cache_dir, more_episodes):
 
 
 def startup_times(labels, methods, more_episodes):
-    """Cold and warm start-up per task; warm per (task, method). All methods share the compiled kernels
-    (the approximator kind is a run-time argument), so one cold compile per task serves the three."""
+    """Cold and warm start-up per (task, method). Each method has machine code of its own (its kernels are
+    chosen at compile time, ``ferl.approximators.protocol``), so each gets its own cold compile; the
+    environment's kernels, shared, are compiled by the first method's cold start only."""
     out = {}
     for label in labels:
         with tempfile.TemporaryDirectory(prefix="ferl-numba-cache-") as cache:
-            cold, _ = startup(label, methods[0], cache, 0)
             for method in methods:
+                cold, _ = startup(label, method, cache, 0)
                 warm, peak = startup(label, method, cache, more_episodes[TASKS[label][0]])
                 out[label, method] = {"cold_s": cold, "warm_s": warm, "peak_mb": peak}
     return out

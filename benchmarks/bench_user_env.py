@@ -19,8 +19,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench import machine_info  # noqa: E402
 from ferl.experiments.benchmark import benchmark_frozen_lake  # noqa: E402
-from ferl.experiments.config import METHODS  # noqa: E402
 from ferl.experiments.results import atomic_write_bytes  # noqa: E402
+from ferl.methods import PAPER_METHODS as METHODS  # noqa: E402  (the paper's three)
 
 
 def measure(methods=METHODS, episodes=3000, rounds=5):

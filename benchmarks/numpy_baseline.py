@@ -22,7 +22,8 @@ import math
 
 import numpy as np
 
-FREE_ENERGY = 0  # ferl.agents.sarsa.FREE_ENERGY
+FREE_ENERGY = 0  # the two learners written out here: the paper's free energy and its sigmoid network
+NEURAL_NET = 1
 
 
 def _sigmoid(z):
@@ -43,9 +44,17 @@ class DenseSarsa:
     @classmethod
     def from_agent(cls, agent):
         """A copy of a :class:`ferl.agents.SarsaLambda`: its parameters, settings and random stream."""
+        from ferl.approximators import FreeEnergyQ, NeuralNetQ
+
         model = agent.approximator
+        if type(model) is FreeEnergyQ and not model.learns_scale:
+            kind = FREE_ENERGY
+        elif type(model) is NeuralNetQ and model.activation == "sigmoid":
+            kind = NEURAL_NET
+        else:
+            raise ValueError(f"the NumPy baseline implements the paper's three methods only, not {model!r}")
         return cls(
-            model.kind,
+            kind,
             model.params,
             model.scale,
             alpha=agent.alpha,
