@@ -21,8 +21,9 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from ferl.analysis.paper_values import METHOD_LABELS
+from ferl import methods as methods_
 from ferl.approximators.base import PAPER_WEIGHT_INIT_STD
+from ferl.approximators.rbm import DEFAULT_SCALE_ALPHA, SCALE_RULES
 from ferl.experiments.config import DEFAULT_TAU0, GAMMA, GRIDWORLD_DEFAULT_TAUK, HIDDEN, LAMBDA, ROBOT_TAUK
 from ferl.experiments.interrupts import Terminated, raise_on_sigterm
 
@@ -38,10 +39,8 @@ console = Console()
 err_console = Console(stderr=True)
 
 
-class Method(enum.StrEnum):
-    scaled_ferl = "scaled-ferl"
-    ferl = "ferl"
-    nnrl = "nnrl"
+#: The --method choices: every method of the table of methods (ferl.methods), in its order.
+Method = enum.StrEnum("Method", {name.replace("-", "_"): name for name in methods_.METHODS})
 
 
 class Dtype(enum.StrEnum):
@@ -99,7 +98,47 @@ def fail(message):
 # Help texts: every option shows its default as "[default: X]" (typer's own line, which rich markup cannot
 # eat); a default that the paper's settings decide, or that depends on other options, is shown in words as
 # show_default (typer writes it in parentheses). No square brackets in help texts: rich reads them as markup.
-MethodOpt = Annotated[Method, typer.Option("--method", "-m", help="Learning method.")]
+def _method_list():
+    """'scaled-ferl: negative free energy / sqrt(N_s) ...; ferl: ...' from the table of methods."""
+    return "; ".join(f"{name}: {m.summary}" for name, m in methods_.METHODS.items())
+
+
+def _names(names):
+    """'a', 'a and b', 'a, b and c'."""
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def _per_method(values):
+    """'0.01 scaled-ferl, 0.002 ferl, ...' from a dict by method name, equal values grouped:
+    '0.01 scaled-ferl and scaled-eerl, 0.002 the others'."""
+    by_value = {}
+    for name, value in values.items():
+        by_value.setdefault(value, []).append(name)
+    if len(by_value) == 1:
+        return f"{next(iter(by_value)):g} for all"
+    (common, _), *_ = sorted(by_value.items(), key=lambda kv: -len(kv[1]))
+    parts = [f"{v:g} {_names(names)}" for v, names in by_value.items() if v != common]
+    return ", ".join([*parts, f"{common:g} the others"])
+
+
+def _scale_defaults():
+    """'sqrt_inputs scaled-ferl and scaled-eerl, 1 ferl and eerl, none for the networks (nnrl...)'."""
+    by_rule = {}
+    for name, m in methods_.METHODS.items():
+        rule = "none" if m.default_scale is None else f"{m.default_scale:g}" if isinstance(
+            m.default_scale, float) else m.default_scale  # fmt: skip
+        by_rule.setdefault(rule, []).append(name)
+    return ", ".join(f"{rule} {_names(names)}" for rule, names in by_rule.items())
+
+
+def _alpha_defaults():
+    scaled = [name for name, m in methods_.METHODS.items() if m.scaled_alpha]
+    return f"Table 1: 0.01*Z {_names(scaled)}, 0.001 the others"
+
+
+MethodOpt = Annotated[
+    Method, typer.Option("--method", "-m", help=f"Learning method (ferl.methods): {_method_list()}.")
+]
 Tau0Opt = Annotated[
     float | None,
     typer.Option(help="Initial softmax temperature tau0 (eq. 14).", show_default=f"{DEFAULT_TAU0:g}"),
@@ -113,19 +152,23 @@ OutOpt = Annotated[
         "--out", "-o", help="Directory for the run's files.", show_default="runs/TASK-METHOD-seedSEED"
     ),
 ]
-AlphaOpt = Annotated[
-    float | None,
-    typer.Option(
-        help="Learning rate alpha.", show_default="Table 1: 0.01*Z scaled FERL, 0.001 FERL and NNRL"
-    ),
-]
+AlphaOpt = Annotated[float | None, typer.Option(help="Learning rate alpha.", show_default=_alpha_defaults())]
 LamOpt = Annotated[float | None, typer.Option(help="Trace-decay rate lambda.", show_default=f"{LAMBDA:g}")]
 HiddenOpt = Annotated[int | None, typer.Option(help="Hidden nodes K.", show_default=str(HIDDEN))]
 ScaleOpt = Annotated[
     str | None,
     typer.Option(
-        help="Scale Z of Q = -F/Z: a number or 'sqrt_inputs'.",
-        show_default="sqrt_inputs scaled FERL, 1 FERL, none NNRL",
+        help="Scale Z of Q = -F/Z (or -<E>/Z): a number, or sqrt_inputs (sqrt(N_s)), hidden_aware "
+        "(sqrt(N_s)*K/20) or learnable (Z learned from sqrt(N_s), step size --scale-alpha).",
+        show_default=_scale_defaults(),
+    ),
+]
+ScaleAlphaOpt = Annotated[
+    float | None,
+    typer.Option(
+        min=0.0,
+        help="Step size of a learned Z; with a number as --scale, > 0 learns Z from that number.",
+        show_default=f"{DEFAULT_SCALE_ALPHA:g} with --scale learnable, else 0: Z fixed",
     ),
 ]
 DtypeOpt = Annotated[Dtype, typer.Option(help="Floating-point type of the weights.")]
@@ -158,22 +201,20 @@ def _tauk_opt(default):
     return typer.Option(help="Temperature discount rate tauk (eq. 14).", show_default=default)
 
 
-def _per_method(values):
-    """'0.01 scaled FERL, 0.002 FERL, 0.002 NNRL' from a dict by method name."""
-    return ", ".join(f"{v:g} {METHOD_LABELS[m]}" for m, v in values.items())
-
-
 def _gamma_opt(task):
     return typer.Option(help="Discount factor gamma.", show_default=f"Table 1: {GAMMA[task]:g}")
 
 
 def _scale_value(scale):
-    if scale is None or scale == "sqrt_inputs":
+    if scale is None or scale in SCALE_RULES:
         return scale
     try:
-        return float(scale)
+        value = float(scale)
     except ValueError:
-        fail(f"--scale must be a positive number or 'sqrt_inputs', got {scale!r}")
+        value = None
+    if value is None or not value > 0 or value == float("inf"):
+        fail(f"--scale must be a positive number or one of {', '.join(SCALE_RULES)}, got {scale!r}")
+    return value
 
 
 COMPILING = "compiling the learning loop (once, ~20 s)..."
@@ -270,6 +311,10 @@ def _print_summary(summary, out):
         rows.append(("success (every start area and goal learned)", str(summary["success"])))
         rows.append(("unlearned start->goal pairs", failed))
         rows.append(("final policy solves, from area centres", f"{summary['policy_success_fraction']:.2f}"))
+    if "final_scale" in summary:
+        rows.append(
+            ("learned Z at the end", f"{summary['final_scale']:.4g} (from {summary['config']['scale']:g})")
+        )
     if summary["diverged"]:
         rows.append(("DIVERGED in episode", str(summary["diverged_episode"])))
     wall = summary["wall_seconds"]
@@ -299,6 +344,7 @@ def train_gridworld(
     lam: LamOpt = None,
     hidden: HiddenOpt = None,
     scale: ScaleOpt = None,
+    scale_alpha: ScaleAlphaOpt = None,
     dtype: DtypeOpt = Dtype.float64,
     bias_init_std: BiasOpt = 0.0,
     weight_init_std: WeightInitOpt = PAPER_WEIGHT_INIT_STD,
@@ -320,7 +366,9 @@ def train_gridworld(
     if mnist is not None:
         env_kwargs["mnist_path"] = str(mnist)
     settings = dict(episodes=episodes, seed=seed, tau0=tau0, tauk=tauk, alpha=alpha, gamma=gamma, lam=lam)
-    settings.update(hidden=hidden, scale=scale, dtype=dtype, bias_init_std=bias_init_std)
+    settings.update(
+        hidden=hidden, scale=scale, scale_alpha=scale_alpha, dtype=dtype, bias_init_std=bias_init_std
+    )
     settings.update(weight_init_std=weight_init_std, traces=traces.value)
     _resolve_and_train("gridworld", method, settings, env_kwargs, out, progress, overwrite, resume)
 
@@ -355,6 +403,7 @@ def train_robot(
     lam: LamOpt = None,
     hidden: HiddenOpt = None,
     scale: ScaleOpt = None,
+    scale_alpha: ScaleAlphaOpt = None,
     dtype: DtypeOpt = Dtype.float64,
     bias_init_std: BiasOpt = 0.0,
     weight_init_std: WeightInitOpt = PAPER_WEIGHT_INIT_STD,
@@ -370,7 +419,9 @@ def train_robot(
     if isinstance(goals, bool) or goals not in (1, 2, 3, 4):
         fail(f"--goals must be 1, 2, 3 or 4, got {goals}")
     settings = dict(episodes=episodes, seed=seed, tau0=tau0, tauk=tauk, alpha=alpha, gamma=gamma, lam=lam)
-    settings.update(hidden=hidden, scale=scale, dtype=dtype, bias_init_std=bias_init_std)
+    settings.update(
+        hidden=hidden, scale=scale, scale_alpha=scale_alpha, dtype=dtype, bias_init_std=bias_init_std
+    )
     settings.update(weight_init_std=weight_init_std, traces=traces.value)
     env_kwargs = {"n_goals": goals, "collision_rule": collision_rule.value}
     _resolve_and_train("robot", method, settings, env_kwargs, out, progress, overwrite, resume)
@@ -404,6 +455,13 @@ def bench(
     ] = None,
     dtype: DtypeOpt = Dtype.float64,
     seed: SeedOpt = 0,
+    methods: Annotated[
+        str | None,
+        typer.Option(
+            help=f"Comma list of methods to time (of {', '.join(methods_.METHODS)}).",
+            show_default=", ".join(methods_.PAPER_METHODS) + ", the paper's",
+        ),
+    ] = None,
 ):
     """Environment steps per second of the compiled engine, per method and task, on one core.
 
@@ -412,12 +470,18 @@ def bench(
     """
     from ferl.experiments.benchmark import benchmark_gridworld, benchmark_robot
 
+    method_list = tuple(_parse_methods(methods) or methods_.PAPER_METHODS)
     if task is BenchTask.frozenlake:
-        _bench_frozen_lake(episodes or 3000, seed)
+        _bench_frozen_lake(episodes or 3000, seed, method_list)
         return
     cases = []
     if task in (BenchTask.gridworld, BenchTask.all):
-        cases.append(("digit floor", partial(benchmark_gridworld, episodes or 3000, seed, dtype=dtype.value)))
+        cases.append(
+            (
+                "digit floor",
+                partial(benchmark_gridworld, episodes or 3000, seed, method_list, dtype=dtype.value),
+            )
+        )
     if task in (BenchTask.robot, BenchTask.all):
         for g in goals or [1, 4]:
             if g not in (1, 2, 3, 4):
@@ -425,7 +489,7 @@ def bench(
             cases.append(
                 (
                     f"robot, {g} goal{'s' * (g > 1)}",
-                    partial(benchmark_robot, episodes or 20, seed, dtype=dtype.value, n_goals=g),
+                    partial(benchmark_robot, episodes or 20, seed, method_list, dtype=dtype.value, n_goals=g),
                 )
             )
     table = Table(title=f"learning steps per second, one core, {dtype.value}")
@@ -448,10 +512,9 @@ def bench(
     console.print(table)
 
 
-def _bench_frozen_lake(episodes, seed):
+def _bench_frozen_lake(episodes, seed, method_list):
     """``ferl bench --task frozenlake``: the Python loop of ``SarsaLambda.learn`` on a user's environment."""
     from ferl.experiments.benchmark import benchmark_frozen_lake
-    from ferl.experiments.config import METHODS
 
     table = Table(title="SarsaLambda.learn on FrozenLake-v1, one-hot observations (Python loop), one core")
     columns = (  # env alone: random actions, no learner
@@ -465,7 +528,7 @@ def _bench_frozen_lake(episodes, seed):
     )
     for col in columns:
         table.add_column(col, justify="right")
-    for method in METHODS:
+    for method in method_list:
         r = benchmark_frozen_lake(method, episodes, seed)
         env_us = 1e6 * r["env_seconds"] / r["steps"]
         table.add_row(
@@ -665,20 +728,26 @@ def _confirm_size(spec, yes):
         )
 
 
-def _reproduce(preset, quick, runs, episodes, methods, out, jobs, backend, address, progress, yes=False):
-    from ferl.experiments.config import METHODS
+def _parse_methods(methods):
+    """The methods of a ``--methods a,b`` list (each of ferl.methods, repeats dropped); None for None."""
+    if methods is None:
+        return None
+    names = tuple(methods_.METHODS)
+    method_list = [m.strip() for m in methods.split(",") if m.strip()]
+    bad = [m for m in method_list if m not in names]
+    if bad or not method_list:
+        fail(f"--methods: unknown method {bad[0] if bad else methods!r} (choose from {', '.join(names)})")
+    return list(dict.fromkeys(method_list))
+
+
+def _reproduce(preset, quick, runs, episodes, methods, out, jobs, backend, address, progress, yes=False,
+               extended=False):  # fmt: skip
     from ferl.experiments.sweep import expand_spec, preset_path, read_sweep_spec
 
-    name = f"{preset}-quick" if quick else preset
-    method_list = None
-    if methods is not None:
-        method_list = [m.strip() for m in methods.split(",") if m.strip()]
-        bad = [m for m in method_list if m not in METHODS]
-        if bad or not method_list:
-            fail(
-                f"--methods: unknown method {bad[0] if bad else methods!r} (choose from {', '.join(METHODS)})"
-            )
-        method_list = list(dict.fromkeys(method_list))
+    if quick and extended:
+        fail("give --quick or --extended, not both (the extended study has no quick form)")
+    name = f"{preset}-quick" if quick else f"{preset}-extended" if extended else preset
+    method_list = _parse_methods(methods)
     try:
         spec = read_sweep_spec(preset_path(name)).with_overrides(
             runs=runs, episodes=episodes, methods=method_list
@@ -697,9 +766,21 @@ def _reproduce(preset, quick, runs, episodes, methods, out, jobs, backend, addre
 
 MethodsOpt = Annotated[
     str | None,
-    typer.Option(help="Comma list of methods, e.g. scaled-ferl,ferl.", show_default="all three"),
+    typer.Option(
+        help=f"Comma list of methods, e.g. scaled-ferl,ferl (of {', '.join(methods_.METHODS)}).",
+        show_default="the preset's: the paper's three; --extended: the four new ones",
+    ),
 ]
 QuickOpt = Annotated[bool, typer.Option("--quick", help="The reduced preset (<name>-quick.toml): minutes.")]
+ExtendedOpt = Annotated[
+    bool,
+    typer.Option(
+        "--extended",
+        help="The new methods ("
+        + ", ".join(m for m in methods_.METHODS if m not in methods_.PAPER_METHODS)
+        + ") in the same study (<name>-extended.toml); compare with the paper's by the same --out.",
+    ),
+]
 
 
 def _preset_default(preset, what):
@@ -720,6 +801,7 @@ def _runs_opt(preset):
 @reproduce_app.command("gridworld")
 def reproduce_gridworld(
     quick: QuickOpt = False,
+    extended: ExtendedOpt = False,
     runs: Annotated[int | None, _runs_opt("gridworld")] = None,
     episodes: Annotated[
         int | None,
@@ -737,13 +819,17 @@ def reproduce_gridworld(
     progress: ProgressOpt = True,
     yes: YesOpt = False,
 ):
-    """Digit floor study (section 3.1): 3 methods x 9 exploration schedules x 20 runs, then the report."""
-    _reproduce("gridworld", quick, runs, episodes, methods, out, jobs, backend, address, progress, yes)
+    """Digit floor study (section 3.1): 3 methods x 9 exploration schedules x 20 runs, then the report
+    (--extended: the 4 new methods, 720 runs)."""
+    _reproduce(
+        "gridworld", quick, runs, episodes, methods, out, jobs, backend, address, progress, yes, extended
+    )
 
 
 @reproduce_app.command("robot")
 def reproduce_robot(
     quick: QuickOpt = False,
+    extended: ExtendedOpt = False,
     runs: Annotated[int | None, _runs_opt("robot")] = None,
     episodes: Annotated[
         int | None,
@@ -761,8 +847,9 @@ def reproduce_robot(
     progress: ProgressOpt = True,
     yes: YesOpt = False,
 ):
-    """Robot navigation study (section 3.2): 1-4 goals x 3 methods x 10 runs, then the report."""
-    _reproduce("robot", quick, runs, episodes, methods, out, jobs, backend, address, progress, yes)
+    """Robot navigation study (section 3.2): 1-4 goals x 3 methods x 10 runs, then the report
+    (--extended: the 4 new methods with 1 and 4 goals, 80 runs)."""
+    _reproduce("robot", quick, runs, episodes, methods, out, jobs, backend, address, progress, yes, extended)
 
 
 @app.command()
