@@ -12,28 +12,27 @@ from ferl import compiled
 from ferl.agents.sarsa import DivergedError, SarsaLambda, check_env
 from ferl.engine.digit_floor import run_digit_floor
 from ferl.engine.visual_navigation import run_visual_navigation
-from ferl.envs.digit_floor import DigitFloorEnv
-from ferl.envs.visual_navigation import VisualNavigationEnv
+from ferl.tasks import TASKS, task_of_env
 from ferl.wrappers import neutral_step_limit
 
 RECORD_KEYS = ("episode", "reward", "steps", "tau")
-#: The robot task's further records (integer codes and counts).
-ROBOT_RECORD_KEYS = ("goal", "collisions", "start_area")
-#: The dtype of each record: episode and step counts, codes and collisions are integers.
+#: The robot task's further records (integer codes and counts): ``Task.record_keys`` of ``ferl.tasks``.
+ROBOT_RECORD_KEYS = TASKS["robot"].record_keys
+#: The dtype of each record: episode and step counts, and every task's own records (codes, counts), are
+#: integers.
 RECORD_DTYPES = {
     "episode": np.int64,
     "reward": np.float64,
     "steps": np.int64,
     "tau": np.float64,
-    **dict.fromkeys(ROBOT_RECORD_KEYS, np.int64),
+    **{key: np.int64 for spec in TASKS.values() for key in spec.record_keys},
 }
 
 
-def empty_records(robot=False):
-    """The records of no episode: an empty array of its dtype for each of :data:`RECORD_KEYS` (and of
-    :data:`ROBOT_RECORD_KEYS` when ``robot``)."""
-    keys = RECORD_KEYS + (ROBOT_RECORD_KEYS if robot else ())
-    return {key: np.zeros(0, dtype=RECORD_DTYPES[key]) for key in keys}
+def empty_records(task_keys=()):
+    """The records of no episode: an empty array of its dtype for each of :data:`RECORD_KEYS` and the
+    task's own ``task_keys`` (``ferl.tasks.Task.record_keys``)."""
+    return {key: np.zeros(0, dtype=RECORD_DTYPES[key]) for key in RECORD_KEYS + tuple(task_keys)}
 
 
 def _learner_args(agent):
@@ -45,7 +44,7 @@ def _schedule_args(agent, first_episode, n, reset_first):
             agent.rng, agent._work, agent._q)  # fmt: skip
 
 
-def _digit_floor_chunk(agent, env, first_episode, n, reset_first, max_steps):
+def digit_floor_chunk(agent, env, first_episode, n, reset_first, max_steps):
     base = env.unwrapped
     out = {"reward": np.zeros(n), "steps": np.zeros(n, dtype=np.int64), "tau": np.zeros(n)}
     done = run_digit_floor(
@@ -58,7 +57,7 @@ def _digit_floor_chunk(agent, env, first_episode, n, reset_first, max_steps):
     return done, out
 
 
-def _visual_navigation_chunk(agent, env, first_episode, n, reset_first, max_steps):
+def visual_navigation_chunk(agent, env, first_episode, n, reset_first, max_steps):
     base = env.unwrapped
     size = base.world.obs_size
     buffers = (np.zeros(size, np.int64), np.zeros(size), np.zeros(size, np.int64), np.zeros(size))
@@ -83,19 +82,18 @@ def _visual_navigation_chunk(agent, env, first_episode, n, reset_first, max_step
 #: The step limit of the compiled loops for an environment without a ``TimeLimit``: none, in effect.
 NO_STEP_LIMIT = np.iinfo(np.int64).max
 
-_CHUNKS = {DigitFloorEnv: _digit_floor_chunk, VisualNavigationEnv: _visual_navigation_chunk}
-
 
 def _compiled_loop(env):
     """``(chunk function, step limit)`` of the compiled loop for ``env``, or ``(None, None)``.
 
     The loop runs on ``env.unwrapped`` (a paper task itself, not a subclass), below the wrappers, so it is
     used only when every wrapper is one whose effect it reproduces (``ferl.wrappers.NEUTRAL_WRAPPERS``): the
-    step limit is that of the shortest ``TimeLimit``.
+    step limit is that of the shortest ``TimeLimit``. The loop is the task's (``ferl.tasks.Task.chunk``).
     """
-    run_chunk = _CHUNKS.get(type(env.unwrapped))
-    if run_chunk is None:
+    spec = task_of_env(env.unwrapped)
+    if spec is None:
         return None, None
+    run_chunk = spec.chunk_function()
     neutral, limit = neutral_step_limit(env)
     if not neutral:
         return None, None

@@ -4,11 +4,10 @@ import gymnasium as gym
 
 
 def register_envs() -> None:
-    """Register ``ferl/DigitFloor-v0`` and ``ferl/VisualNavigation-v0`` (idempotent)."""
-    specs = {
-        "ferl/DigitFloor-v0": ("ferl.envs.digit_floor:DigitFloorEnv", 1000),
-        "ferl/VisualNavigation-v0": ("ferl.envs.visual_navigation:VisualNavigationEnv", 2000),
-    }
-    for env_id, (entry_point, max_steps) in specs.items():
-        if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=entry_point, max_episode_steps=max_steps)
+    """Register the environments of ``ferl.tasks`` (``ferl/DigitFloor-v0``, ``ferl/VisualNavigation-v0``)
+    with their step caps (idempotent)."""
+    from ferl.tasks import TASKS
+
+    for spec in TASKS.values():
+        if spec.env_id not in gym.registry:
+            gym.register(id=spec.env_id, entry_point=spec.entry_point, max_episode_steps=spec.max_steps)
