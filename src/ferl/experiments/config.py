@@ -15,13 +15,13 @@ tau0        0.5 (robot: 0.5 for all; grid default schedule 0.5)
 tauk        0.01 (robot: 0.01 scaled FERL, 0.002 FERL and NNRL; grid default 0.01)
 ==========  ==============  =========  =========
 
-The methods beyond the paper's three take their defaults from ``ferl.methods``, the table of methods.
+The methods beyond the paper's three take their defaults from ``ferl.methods``, the table of methods; the
+settings of each task (gamma, episodes, tauk, its environment options) come from ``ferl.tasks``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import math
 import os
 from dataclasses import dataclass, field
@@ -29,27 +29,28 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ferl import methods as methods_
+from ferl import tasks as tasks_
 from ferl.agents.traces import TRACE_TYPES
 from ferl.approximators.base import PAPER_WEIGHT_INIT_STD
 from ferl.approximators.rbm import DEFAULT_SCALE_ALPHA, resolve_scale
 
-TASKS = ("gridworld", "robot")
+TASKS = tuple(tasks_.TASKS)
 METHODS = tuple(methods_.METHODS)
 DTYPES = ("float64", "float32")
 
-#: Table 1 and section 3 of the paper.
-GAMMA = {"gridworld": 0.96, "robot": 0.98}
+#: Table 1 and section 3 of the paper; those of a task are its own (``ferl.tasks``), here by task name.
+GAMMA = {name: t.gamma for name, t in tasks_.TASKS.items()}
 LAMBDA = 0.8
 HIDDEN = 20
-ROBOT_TAUK = {name: m.robot_tauk for name, m in methods_.METHODS.items()}
+ROBOT_TAUK = {name: tasks_.task("robot").default_tauk(name) for name in METHODS}
 DEFAULT_TAU0 = 0.5
-GRIDWORLD_DEFAULT_TAUK = 0.01
-DEFAULT_EPISODES = {"gridworld": 10_000, "robot": 2_000}
+GRIDWORLD_DEFAULT_TAUK = tasks_.task("gridworld").tauk  # the same for every method
+DEFAULT_EPISODES = {name: t.default_episodes for name, t in tasks_.TASKS.items()}
 #: The most episodes one run may have: far beyond any study (the paper's longest is below 10^5), and
 #: small enough that episode numbers and step totals stay exact in int64 and float64.
 MAX_EPISODES = 10**9
 #: Environment options that a run always records, default or not: they name the task's variant.
-ALWAYS_RECORDED = {"gridworld": (), "robot": ("n_goals",)}
+ALWAYS_RECORDED = {name: t.always_recorded for name, t in tasks_.TASKS.items()}
 #: Fields added to :class:`RunConfig` after runs were already stored under ids (``sweep_spec.run_id``, the
 #: hash of ``to_dict()``), with their defaults: ``to_dict`` leaves a field out while it is at its default,
 #: so every run of an older version keeps its id and directory, and its ``run.json`` still loads
@@ -108,28 +109,23 @@ def _number(name, value, *, low=-math.inf, high=math.inf, low_open=False, intege
 
 
 def env_defaults(task) -> dict:
-    """The options of ``task``'s environment (keyword arguments of ``gym.make``) and their defaults."""
-    if task == "gridworld":
-        from ferl.envs.digit_floor import DigitFloorEnv
-
-        params = inspect.signature(DigitFloorEnv.__init__).parameters
-        return {k: p.default for k, p in params.items() if k not in ("self", "render_mode")}
-    from ferl.envs.robot_world import RobotWorldConfig
-
-    return {f.name: f.default for f in dataclasses.fields(RobotWorldConfig)}
+    """The options of ``task``'s environment (keyword arguments of ``gym.make``) and their defaults
+    (``ferl.tasks.Task.env_defaults``)."""
+    return tasks_.task(task).env_defaults()
 
 
 def normalize_env_kwargs(task, env_kwargs) -> dict:
     """The one recorded form of a run's environment options, so that the same run has the same id
     however it was asked for (``ferl train``, a sweep, the API): options at their default are left out,
-    except those of :data:`ALWAYS_RECORDED` (the robot's ``n_goals``), which are always written."""
-    defaults = env_defaults(task)
+    except those the task always records (``Task.always_recorded``: the robot's ``n_goals``)."""
+    spec = tasks_.task(task)
+    defaults = spec.env_defaults()
     out = {}
     for key, value in sorted(dict(env_kwargs).items()):
-        if key in defaults and key not in ALWAYS_RECORDED[task] and _same(value, defaults[key]):
+        if key in defaults and key not in spec.always_recorded and _same(value, defaults[key]):
             continue
         out[key] = value
-    for key in ALWAYS_RECORDED[task]:
+    for key in spec.always_recorded:
         out.setdefault(key, defaults[key])
     return out
 
@@ -144,11 +140,9 @@ def _same(value, default):
 
 
 def n_inputs_for(task, env_kwargs):
-    """N_s: 784 for the digit floor, 738 * (5 + G) + 3 for the robot task with G goals."""
-    if task == "gridworld":
-        return 784
-    n_goals = env_kwargs.get("n_goals", 4)
-    return 738 * (5 + int(n_goals)) + 3
+    """N_s: 784 for the digit floor, 738 * (5 + G) + 3 for the robot task with G goals
+    (``ferl.tasks.Task.n_inputs``)."""
+    return tasks_.task(task).n_inputs(env_kwargs)
 
 
 def resolve_config(
@@ -179,29 +173,28 @@ def resolve_config(
 
     Raises ``ValueError`` naming the first bad parameter.
     """
-    if task not in TASKS:
-        raise ValueError(f"task must be one of {', '.join(TASKS)}, got {task!r}")
+    task_spec = tasks_.task(task)
     spec = methods_.method(method)
     if dtype not in DTYPES:
         raise ValueError(f"dtype must be one of {', '.join(DTYPES)}, got {dtype!r}")
     if traces not in TRACE_TYPES:
         raise ValueError(f"traces must be one of {', '.join(TRACE_TYPES)}, got {traces!r}")
     env_kwargs = normalize_env_kwargs(task, env_kwargs or {})
-    episodes = DEFAULT_EPISODES[task] if episodes is None else episodes
+    episodes = task_spec.default_episodes if episodes is None else episodes
     episodes = _number("episodes", episodes, low=1, high=MAX_EPISODES, integer=True)
     seed = _number("seed", seed, low=0, high=2**63 - 1, integer=True)
     if tau0 is None:
         tau0 = DEFAULT_TAU0
     if tauk is None:
-        tauk = ROBOT_TAUK[method] if task == "robot" else GRIDWORLD_DEFAULT_TAUK
+        tauk = task_spec.default_tauk(method)
     tau0 = _number("tau0", tau0, low=0.0, low_open=True)
     tauk = _number("tauk", tauk, low=0.0)
-    gamma = _number("gamma", GAMMA[task] if gamma is None else gamma, low=0.0, high=1.0)
+    gamma = _number("gamma", task_spec.gamma if gamma is None else gamma, low=0.0, high=1.0)
     lam = _number("lam", LAMBDA if lam is None else lam, low=0.0, high=1.0)
     hidden = _number("hidden", HIDDEN if hidden is None else hidden, low=1, integer=True)
     bias_init_std = _number("bias_init_std", bias_init_std, low=0.0)
     weight_init_std = _number("weight_init_std", weight_init_std, low=0.0)
-    n_inputs = n_inputs_for(task, env_kwargs)
+    n_inputs = task_spec.n_inputs(env_kwargs)
     _check_memory(n_inputs, hidden, dtype)
     if not spec.has_scale:
         for name, value in (("scale", scale), ("bias_init_std", bias_init_std), ("scale_alpha", scale_alpha)):

@@ -15,9 +15,6 @@ import numpy as np
 import ferl
 from ferl.agents.sarsa import DivergedError, SarsaLambda
 from ferl.analysis.curves import plot_learning_curve
-from ferl.analysis.digit_floor import evaluate_greedy
-from ferl.analysis.robot_outcome import failed_pairs
-from ferl.analysis.robot_trajectories import policy_success, trajectory_table
 from ferl.atomic import atomic_path
 from ferl.compiled import package_stamp
 from ferl.engine import load_kernels
@@ -28,8 +25,10 @@ from ferl.experiments import results
 from ferl.experiments.config import RunConfig, derive_seeds
 from ferl.experiments.provenance import provenance
 from ferl.methods import method
+from ferl.tasks import TASKS, task
 
-ENV_IDS = {"gridworld": "ferl/DigitFloor-v0", "robot": "ferl/VisualNavigation-v0"}
+#: The Gymnasium id of each task's environment (``ferl.tasks.Task.env_id``), by task name.
+ENV_IDS = {name: t.env_id for name, t in TASKS.items()}
 
 
 @dataclass
@@ -45,7 +44,7 @@ class RunResult:
 
 def make_env(config: RunConfig, **extra):
     """The Gymnasium environment of the run's task, with the run's environment options."""
-    return gym.make(ENV_IDS[config.task], **config.env_kwargs, **extra)
+    return gym.make(task(config.task).env_id, **config.env_kwargs, **extra)
 
 
 def make_approximator(config: RunConfig, n_inputs, n_actions, init_seed):
@@ -189,7 +188,7 @@ def train(
             agent, env, remaining, seed=env_seed, chunk=chunk, on_chunk=on_chunk, resume=previous is not None
         )
     except DivergedError as err:
-        records = getattr(err, "records", None) or empty_records(robot=config.task == "robot")
+        records = getattr(err, "records", None) or empty_records(task(config.task).record_keys)
         diverged_at = err.episode
     records = results.episode_table(so_far(records))  # as episodes.parquet holds them (robot goals by name)
     wall = earlier_wall + time.perf_counter() - start
@@ -204,25 +203,9 @@ def train(
         extra["resumed_at_episode"] = previous.episodes_done
     if getattr(agent.approximator, "learns_scale", False):
         extra["final_scale"] = agent.approximator.scale  # the learned Z at the end (ferl.approximators.rbm)
-    if config.task == "gridworld" and diverged_at is None:
-        evaluation = evaluate_greedy(agent.approximator, env)
-        extra["success"] = evaluation.success
-        extra["greedy_optimal_fraction"] = evaluation.optimal_fraction
-    elif config.task == "gridworld":
-        extra["success"] = False
-        extra["greedy_optimal_fraction"] = 0.0
-    trajectories = None
-    if config.task == "robot":
-        extra["failed_pairs"] = failed_pairs(records) if diverged_at is None else ["diverged"]
-        extra["success"] = not extra["failed_pairs"]
-    if config.task == "robot" and diverged_at is None:
-        tau = agent.temperature()  # the end-of-learning policy (see ferl.analysis.robot_trajectories)
-        trajectories, reached = trajectory_table(agent.approximator, env, tau=tau)
-        extra["evaluation_tau"] = tau
-        extra["evaluation"] = reached
-        extra["policy_success_fraction"] = policy_success(agent.approximator, env, tau=tau)
-    elif config.task == "robot":
-        extra["policy_success_fraction"] = 0.0
+    evaluation = task(config.task).evaluate(agent.approximator, env, agent, records, diverged_at is not None)
+    extra.update(evaluation.summary)
+    trajectories = evaluation.trajectories
     summary = summarize(config, records, extra)
     if directory is not None:
         save_run(directory, config, records, summary, agent.approximator, trajectories)

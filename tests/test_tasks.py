@@ -1,0 +1,99 @@
+"""The table of tasks (ferl.tasks): each task's environment, settings and compiled loop in one place."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import ferl  # noqa: F401  (registers the environments)
+from ferl import tasks
+from ferl.engine import runner
+from ferl.envs.digit_floor import DigitFloorEnv
+from ferl.envs.visual_navigation import VisualNavigationEnv
+from ferl.experiments import config
+from ferl.methods import METHODS
+
+
+def test_the_table_names_both_tasks():
+    assert tuple(tasks.TASKS) == ("gridworld", "robot") == config.TASKS
+    for name, spec in tasks.TASKS.items():
+        assert tasks.task(name) is spec and spec.name == name
+
+
+@pytest.mark.parametrize("name", ["maze", "", None, ["robot"]])
+def test_an_unknown_task_is_a_value_error_naming_the_choices(name):
+    with pytest.raises(ValueError, match=r"task must be one of gridworld, robot, got"):
+        tasks.task(name)
+
+
+def test_table1_settings():
+    grid, robot = tasks.task("gridworld"), tasks.task("robot")
+    assert (grid.gamma, robot.gamma) == (0.96, 0.98)
+    assert (grid.default_episodes, robot.default_episodes) == (10_000, 2_000)
+    assert all(grid.default_tauk(m) == 0.01 for m in METHODS)
+    assert {m: robot.default_tauk(m) for m in ("scaled-ferl", "ferl", "nnrl")} == {
+        "scaled-ferl": 0.01,
+        "ferl": 0.002,
+        "nnrl": 0.002,
+    }
+    assert (grid.always_recorded, robot.always_recorded) == ((), ("n_goals",))
+    assert (grid.record_keys, robot.record_keys) == ((), ("goal", "collisions", "start_area"))
+
+
+def test_the_old_names_of_config_and_train_read_the_table():
+    from ferl.experiments.train import ENV_IDS
+
+    assert config.GAMMA == {"gridworld": 0.96, "robot": 0.98}
+    assert config.DEFAULT_EPISODES == {"gridworld": 10_000, "robot": 2_000}
+    assert config.ALWAYS_RECORDED == {"gridworld": (), "robot": ("n_goals",)}
+    assert config.GRIDWORLD_DEFAULT_TAUK == 0.01
+    assert config.ROBOT_TAUK == {name: m.robot_tauk for name, m in METHODS.items()}
+    assert ENV_IDS == {"gridworld": "ferl/DigitFloor-v0", "robot": "ferl/VisualNavigation-v0"}
+    assert runner.ROBOT_RECORD_KEYS == ("goal", "collisions", "start_area")
+
+
+@pytest.mark.parametrize(
+    ("name", "env_kwargs"),
+    [("gridworld", {}), ("robot", {}), ("robot", {"n_goals": 1}), ("robot", {"n_goals": 3})],
+)
+def test_n_inputs_is_the_observation_size(name, env_kwargs):
+    spec = tasks.task(name)
+    env = gym.make(spec.env_id, **env_kwargs)
+    assert spec.n_inputs(env_kwargs) == int(np.prod(env.observation_space.shape))
+    assert config.n_inputs_for(name, env_kwargs) == spec.n_inputs(env_kwargs)
+    env.close()
+
+
+@pytest.mark.parametrize(
+    ("name", "cls", "cap"), [("gridworld", DigitFloorEnv, 1000), ("robot", VisualNavigationEnv, 2000)]
+)
+def test_the_environment_its_step_cap_and_its_compiled_loop(name, cls, cap):
+    spec = tasks.task(name)
+    assert spec.env_class is cls and spec.max_steps == cap
+    assert gym.spec(spec.env_id).max_episode_steps == cap
+    env = gym.make(spec.env_id)
+    assert tasks.task_of_env(env.unwrapped) is spec
+    assert tasks.task_of_env(env) is None  # wrapped: not the task's class itself
+    run_chunk, limit = runner._compiled_loop(env)
+    assert run_chunk is spec.chunk_function() and limit == cap
+    env.close()
+
+
+def test_env_defaults_are_the_environment_options():
+    assert "n_goals" in tasks.task("robot").env_defaults()
+    assert "render_mode" not in tasks.task("gridworld").env_defaults()
+    for name in tasks.TASKS:
+        assert config.env_defaults(name) == tasks.task(name).env_defaults()
+
+
+def test_a_diverged_run_is_evaluated_without_playing():
+    grid = tasks.task("gridworld").evaluate(None, None, None, {}, diverged=True)
+    assert grid == ({"success": False, "greedy_optimal_fraction": 0.0}, None)
+    robot = tasks.task("robot").evaluate(None, None, None, {}, diverged=True)
+    assert robot == ({"failed_pairs": ["diverged"], "success": False, "policy_success_fraction": 0.0}, None)
+
+
+def test_empty_records_have_the_tasks_keys():
+    for spec in tasks.TASKS.values():
+        records = runner.empty_records(spec.record_keys)
+        assert tuple(records) == runner.RECORD_KEYS + spec.record_keys
+        assert all(v.size == 0 for v in records.values())
