@@ -4,6 +4,7 @@ ferl.methods, the extended comparison and the scale study sections, on synthetic
 from __future__ import annotations
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
@@ -178,3 +179,7 @@ def test_ferl_report_on_a_tiny_sweep_of_new_methods(tmp_path):
     assert "learnable" in md
     runs, _ = load_runs(out)
     assert sum(r.config.get("scale_alpha", 0) > 0 for r in runs) == 2  # the learnable variant, 2 seeds
+    table = pq.read_table(out / "summary.parquet").to_pylist()
+    learned = [row for row in table if row["scale_alpha"] > 0]
+    assert len(learned) == 2 and all(row["final_scale"] >= 1.0 for row in learned)
+    assert {row["scale_alpha"] for row in table if row not in learned} == {0.0}

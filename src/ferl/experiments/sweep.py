@@ -206,6 +206,7 @@ _CONFIG_COLUMNS = [
     ("bias_init_std", pa.float64()),
     ("weight_init_std", pa.float64()),
     ("traces", pa.string()),
+    ("scale_alpha", pa.float64()),  # 0: Z fixed; a learned Z's final value is the final_scale column
 ]
 _RESULT_COLUMNS = [
     ("success", pa.bool_()),
@@ -242,7 +243,7 @@ def _sort_key(row):
 def build_summary(out_dir) -> pa.Table:
     """One row per finished run under ``<out_dir>/runs``: run id, every config value, the results.
 
-    Columns: ``run_id``, ``run_dir``, the configuration (``task`` ... ``traces``), ``env_kwargs``
+    Columns: ``run_id``, ``run_dir``, the configuration (``task`` ... ``scale_alpha``), ``env_kwargs``
     (sorted JSON) and one ``env_<key>`` column per environment option, then ``success``,
     ``greedy_optimal_fraction`` (null for the robot task), ``final_mean_reward``, ``final_mean_steps``,
     ``episodes_done``, ``total_steps``, ``diverged``, ``diverged_episode``, ``wall_seconds``,
