@@ -137,8 +137,16 @@ def _alpha_defaults():
 
 
 MethodOpt = Annotated[
-    Method, typer.Option("--method", "-m", help=f"Learning method (ferl.methods): {_method_list()}.")
+    Method,
+    typer.Option("--method", "-m", help="Learning method (ferl.methods; the methods are listed above)."),
 ]
+
+
+def _train_help(docstring):
+    """A ``ferl train`` command's help: its docstring, then the methods of ferl.methods with their summary."""
+    return f"{docstring}\n\nMethods: {_method_list()}."
+
+
 Tau0Opt = Annotated[
     float | None,
     typer.Option(help="Initial softmax temperature tau0 (eq. 14).", show_default=f"{DEFAULT_TAU0:g}"),
@@ -331,7 +339,10 @@ def _print_summary(summary, out):
     console.print(table)
 
 
-@train_app.command("gridworld")
+@train_app.command(
+    "gridworld",
+    help=_train_help("The digit floor gridworld (section 2.4) with the Table 1 settings of METHOD."),
+)
 def train_gridworld(
     method: MethodOpt = Method.scaled_ferl,
     tau0: Tau0Opt = None,
@@ -389,7 +400,12 @@ class CollisionRule(enum.StrEnum):
     stay = "stay"
 
 
-@train_app.command("robot")
+@train_app.command(
+    "robot",
+    help=_train_help(
+        "The robot visual navigation task (section 2.5) with G goals and the paper's settings of METHOD."
+    ),
+)
 def train_robot(
     goals: Annotated[int, typer.Option("--goals", "-g", help="Number of goal corners G (1-4).")] = 1,
     method: MethodOpt = Method.scaled_ferl,
