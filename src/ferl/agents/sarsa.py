@@ -29,8 +29,10 @@ from ferl.compiled import generator_from, generator_handle, kernel, machine_code
 from ferl.wrappers import keeps_observations
 
 
+@kernel(inline="always")
 def temperature(tau0, tauk, episode):
-    """Hyperbolic temperature schedule tau(i) = tau0 / (1 + tauk * i) of eq. 14."""
+    """Hyperbolic temperature schedule tau(i) = tau0 / (1 + tauk * i) of eq. 14 (the one home of the rule:
+    the compiled episode loops call it too)."""
     return tau0 / (1.0 + tauk * episode)
 
 

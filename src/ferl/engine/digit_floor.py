@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 from ferl.agents import traces as tr_
-from ferl.agents.sarsa import sarsa_step, select_action
+from ferl.agents.sarsa import sarsa_step, select_action, temperature
 from ferl.compiled import kernel
 from ferl.envs.digit_floor import START_DIGIT, draw_episode_images, floor_step
 
@@ -32,7 +32,7 @@ def run_digit_floor(
     n_images = active_idx.shape[1]
     for e in range(n_episodes):
         episode = first_episode + e
-        tau = tau0 / (1.0 + tauk * episode)  # eq. 14
+        tau = temperature(tau0, tauk, episode)  # eq. 14
         if e > 0 or draw_first:
             draw_episode_images(env_rng, n_images, choice)
         state = START_DIGIT - 1

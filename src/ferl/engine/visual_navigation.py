@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 from ferl.agents import traces as tr_
-from ferl.agents.sarsa import sarsa_step, select_action
+from ferl.agents.sarsa import sarsa_step, select_action, temperature
 from ferl.compiled import kernel
 from ferl.envs.robot_world import robot_observe, robot_reset, robot_step, start_area_of
 
@@ -31,7 +31,7 @@ def run_visual_navigation(
     """
     for e in range(n_episodes):
         episode = first_episode + e
-        tau = tau0 / (1.0 + tauk * episode)  # eq. 14
+        tau = temperature(tau0, tauk, episode)  # eq. 14
         if e > 0 or reset_first:
             goal[0] = robot_reset(world, env_rng, pose)
         start = start_area_of(world, pose[0], pose[1])
