@@ -65,8 +65,7 @@ class Method:
             return self.approximator(n_inputs, n_actions, n_hidden, scale=scale, **kwargs)
         model = self.approximator(n_inputs, n_actions, n_hidden, scale="learnable", scale_alpha=scale_alpha,
                                   **kwargs)  # fmt: skip
-        if not isinstance(scale, str):
-            model.start_scale_at(scale)
+        model.start_scale_at(scale)  # a number or a rule ("hidden_aware" starts at sqrt(N_s) * K / 20)
         return model
 
 
