@@ -172,3 +172,81 @@ def test_save_load_round_trip(tmp_path):
         np.testing.assert_array_equal(back.params[name], m.params[name])
     for s in states():
         np.testing.assert_array_equal(back.values(s), m.values(s))
+
+
+# ------------------------------------------------------------------------ SiLU and dSiLU hidden nodes
+
+NEW_ACTIVATIONS = {
+    "silu": lambda z: z * sigmoid(z),
+    "dsilu": lambda z: sigmoid(z) * (1.0 + z * (1.0 - sigmoid(z))),
+}
+
+
+def model_with(activation, seed=1):
+    m = NeuralNetQ(N, A, n_hidden=K, activation=activation, seed=seed)
+    m.params["W"] *= 60.0  # pre-activations of order 1, where SiLU and dSiLU are far from linear
+    return m
+
+
+@pytest.mark.parametrize("activation", list(NEW_ACTIVATIONS))
+@pytest.mark.parametrize("s", states(), ids=STATE_IDS)
+def test_new_activations_forward_pass(activation, s):
+    m = model_with(activation)
+    assert m.activation == activation
+    W, V = m.params["W"], m.params["V"]
+    delta = NEW_ACTIVATIONS[activation](s @ W)
+    np.testing.assert_allclose(m.hidden(s), delta, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(m.values(s), delta @ V, rtol=1e-12, atol=1e-14)
+    if activation == "silu":  # silu(0) = 0: the zero state has zero values
+        np.testing.assert_array_equal(m.values(np.zeros(N)), 0.0)
+    else:  # dsilu(0) = 1/2, as the sigmoid
+        np.testing.assert_allclose(m.values(np.zeros(N)), 0.5 * V.sum(axis=0), rtol=1e-14)
+
+
+def test_activations_differ():
+    s = states()[1]
+    q = {act: NeuralNetQ(N, A, K, activation=act, seed=3).values(s) for act in ("sigmoid", "silu", "dsilu")}
+    assert not np.allclose(q["sigmoid"], q["silu"])
+    assert not np.allclose(q["sigmoid"], q["dsilu"])
+    assert not np.allclose(q["silu"], q["dsilu"])
+    for act in ("silu", "dsilu"):  # the activation does not change the initialisation
+        a, b = NeuralNetQ(N, A, K, activation=act, seed=3), NeuralNetQ(N, A, K, seed=3)
+        for name in ("W", "V"):
+            np.testing.assert_array_equal(a.params[name], b.params[name])
+
+
+@pytest.mark.parametrize("activation", list(NEW_ACTIVATIONS))
+@pytest.mark.parametrize("s", states()[:2] + states()[3:], ids=["binary", "real", "ones"])
+def test_new_activations_gradient_against_finite_differences(activation, s):
+    m = model_with(activation)
+    z = s @ m.params["W"]
+    assert np.any(np.abs(z) > 0.5)  # not the near-linear regime
+    for a in range(A):
+        grad = m.gradient(s, a)
+        assert set(grad) == {"W", "V"}
+        for name in ("W", "V"):
+            assert grad[name].shape == m.params[name].shape
+            fd = finite_difference(m, s, a, name)
+            np.testing.assert_allclose(
+                grad[name], fd, rtol=1e-6, atol=1e-8, err_msg=f"{activation} {name} a={a}"
+            )
+
+
+@pytest.mark.parametrize("activation", ["relu", "tanh", "", None, 1, True, "SiLU"])
+def test_bad_activation_refused(activation):
+    with pytest.raises(ValueError, match="activation"):
+        NeuralNetQ(N, A, K, activation=activation, seed=0)
+
+
+@pytest.mark.parametrize("activation", ["sigmoid", "silu", "dsilu"])
+def test_save_load_keeps_the_activation(tmp_path, activation):
+    m = model_with(activation)
+    path = tmp_path / f"nn_{activation}.npz"
+    m.save(path)
+    back = load_approximator(path)
+    assert type(back) is NeuralNetQ
+    assert back.activation == activation
+    for s in states():
+        np.testing.assert_array_equal(back.values(s), m.values(s))
+        for name, g in back.gradient(s, 1).items():
+            np.testing.assert_array_equal(g, m.gradient(s, 1)[name])
