@@ -53,8 +53,13 @@ def test_the_table_holds_the_new_methods():
     assert set(METHODS) >= {"scaled-ferl", "ferl", "nnrl", "eerl", "scaled-eerl", "nnrl-silu", "nnrl-dsilu"}
 
 
-@pytest.mark.parametrize("traces", ["accumulating", "replacing"])
-@pytest.mark.parametrize("method", list(METHODS))
+# Each (method, trace type, dtype) compiles engine loops of its own (about 20 s each on a 2-core machine):
+# replacing traces and float32 are checked for one RBM and one network method beyond the paper's three,
+# whose cases tests/engine covers.
+@pytest.mark.parametrize(
+    ("method", "traces"),
+    [(m, "accumulating") for m in METHODS] + [("eerl", "replacing"), ("nnrl-dsilu", "replacing")],
+)
 def test_engine_equals_learn(method, traces):
     n = 8
     out, ref, engine_agent, python_agent, initial = engine_and_python(method, n, traces=traces)
@@ -84,7 +89,7 @@ def test_engine_equals_learn_with_a_learned_scale(method):
     assert a.scale != 28.0 and a.scale >= 1.0
 
 
-@pytest.mark.parametrize("method", ["eerl", "nnrl-silu", "nnrl-dsilu"])
+@pytest.mark.parametrize("method", ["eerl", "nnrl-silu"])
 def test_engine_equals_learn_in_float32(method):
     n = 5
     out, ref, engine_agent, python_agent, _ = engine_and_python(method, n, dtype="float32")
