@@ -183,3 +183,18 @@ def test_ferl_report_on_a_tiny_sweep_of_new_methods(tmp_path):
     learned = [row for row in table if row["scale_alpha"] > 0]
     assert len(learned) == 2 and all(row["final_scale"] >= 1.0 for row in learned)
     assert {row["scale_alpha"] for row in table if row not in learned} == {0.0}
+
+
+def test_the_robot_study_is_no_scale_study():
+    """sqrt(N_s) differs between the robot's goal settings: one rule for the method, not several Z."""
+    from types import SimpleNamespace
+
+    runs = [
+        SimpleNamespace(
+            task="robot", method=m, config=resolve_config("robot", m, env_kwargs={"n_goals": g}).to_dict()
+        )
+        for m in PAPER_METHODS
+        for g in (1, 2, 3, 4)
+    ]
+    assert len({r.config["scale"] for r in runs if r.method == "scaled-ferl"}) == 4
+    assert not extended.has_scale_study(runs)

@@ -232,6 +232,7 @@ def test_run_id_is_stable_and_changes_with_every_value():
         "env_kwargs": {"images_per_state": 6},
         "weight_init_std": 0.001,
         "traces": "replacing",
+        "scale_alpha": 0.01,
         "task": "robot",
     }
     assert set(changes) == {f.name for f in dataclasses.fields(config)}

@@ -132,11 +132,10 @@ def has_scale_study(runs):
     """Whether the runs hold a scale study: a run with K != 20, a learned Z, or several Z for one method."""
     if any(is_scale_run(r) for r in runs):
         return True
-    scales = {}
+    rules = {}  # by rule, not by value: sqrt(N_s) differs between the robot's goal settings
     for r in runs:
-        if r.config.get("scale") is not None:
-            scales.setdefault((r.task, r.method), set()).add(float(r.config["scale"]))
-    return any(len(v) > 1 for v in scales.values())
+        rules.setdefault((r.task, r.method), set()).add(scale_rule(r))
+    return any(len(v) > 1 for v in rules.values())
 
 
 def _rule_key(rule):
