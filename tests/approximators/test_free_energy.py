@@ -174,7 +174,7 @@ def test_weight_init_std_reads_the_paper_either_way(cls):
 @pytest.mark.parametrize("cls", [FreeEnergyQ, NeuralNetQ])
 @pytest.mark.parametrize("value", [-0.001, "0.001", True, math.nan])
 def test_weight_init_std_is_checked(cls, value):
-    with pytest.raises(ValueError, match="weight_init_std must be a number >= 0"):
+    with pytest.raises(ValueError, match="weight_init_std must be (a number|finite)"):
         cls(N, A, K, seed=0, weight_init_std=value)
 
 

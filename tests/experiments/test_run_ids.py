@@ -77,7 +77,7 @@ def test_a_non_default_value_is_recorded_and_gives_another_id(key, value):
 @pytest.mark.parametrize(
     ("key", "value", "needle"),
     [
-        ("weight_init_std", -0.1, "weight_init_std must be in"),
+        ("weight_init_std", -0.1, "weight_init_std must be a number >= 0.0"),
         ("weight_init_std", math.nan, "weight_init_std must be finite"),
         ("weight_init_std", "0.001", "weight_init_std must be a number"),
         ("traces", "replace", "traces must be one of accumulating, replacing"),

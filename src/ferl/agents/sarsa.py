@@ -25,6 +25,7 @@ import numpy as np
 from ferl.agents import traces as tr_
 from ferl.approximators import protocol
 from ferl.approximators.base import ActionValueFunction, Seed, State, as_sparse
+from ferl.checks import episode_count, number
 from ferl.compiled import generator_from, generator_handle, kernel, machine_code
 from ferl.wrappers import keeps_observations
 
@@ -262,12 +263,7 @@ class DivergedError(RuntimeError):
 
 
 def _check_rate(name, value, low, high, low_open=False):
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and (value > low if low_open else value >= low) and value <= high
-    if not ok:
-        bound = "(" if low_open else "["
-        raise ValueError(f"{name} must be a number in {bound}{low}, {high}], got {value!r}")
-    return float(value)
+    return number(name, value, low=low, high=high, low_open=low_open)
 
 
 class SarsaLambda:
@@ -463,8 +459,7 @@ class SarsaLambda:
         ``callback(record)`` is called after each episode. Returns the list of per-episode records. Warns
         when the observation space reaches outside [0, 1] (:func:`warn_unless_unit_inputs`).
         """
-        if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 0:
-            raise ValueError(f"n_episodes must be an integer >= 0, got {n_episodes!r}")
+        n_episodes = episode_count(n_episodes)
         warn_unless_unit_inputs(env)
         records = []
         for i in range(n_episodes):

@@ -12,6 +12,7 @@ from typing import Self
 import numpy as np
 import numpy.typing as npt
 
+from ferl import checks
 from ferl.atomic import atomic_path
 
 #: A state: a flat array of the observation's values (binary or real, any numeric dtype).
@@ -40,10 +41,7 @@ def as_sparse(state, n_inputs):
 PAPER_WEIGHT_INIT_STD = math.sqrt(0.001)
 
 
-def check_positive_int(name, value):
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
+check_positive_int = checks.positive_int
 
 
 class ActionValueFunction:
@@ -63,9 +61,7 @@ class ActionValueFunction:
 
     @staticmethod
     def _check_nonnegative(name, value):
-        if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
-            raise ValueError(f"{name} must be a number >= 0, got {value!r}")
-        return float(value)
+        return checks.number(name, value, low=0.0)
 
     def _check_action(self, action):
         if isinstance(action, bool) or not isinstance(action, int | np.integer):

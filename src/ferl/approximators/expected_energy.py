@@ -31,6 +31,7 @@ import numpy as np
 
 from ferl.approximators import protocol
 from ferl.approximators.activations import exp_neg
+from ferl.approximators.base import State
 from ferl.approximators.rbm import (
     RBMActionValues,
     RBMModel,
@@ -126,6 +127,6 @@ class ExpectedEnergyQ(RBMActionValues):
 
     model_class = ExpectedEnergyModel
 
-    def expected_energy(self, state, action: int) -> float:
+    def expected_energy(self, state: State, action: int) -> float:
         """<E(s, a, h)> under p(h | s, a) (unscaled)."""
         return -self.values(state)[self._check_action(action)] * self.scale

@@ -25,6 +25,7 @@ import numpy as np
 
 from ferl.approximators import protocol
 from ferl.approximators.activations import exp_neg
+from ferl.approximators.base import State
 from ferl.approximators.rbm import (
     RBMActionValues,
     RBMModel,
@@ -163,6 +164,6 @@ class FreeEnergyQ(RBMActionValues):
 
     model_class = FreeEnergyModel
 
-    def free_energy(self, state, action: int) -> float:
+    def free_energy(self, state: State, action: int) -> float:
         """F(s, a) of eq. 4 (unscaled)."""
         return -self.values(state)[self._check_action(action)] * self.scale

@@ -10,6 +10,7 @@ import numpy as np
 
 from ferl import compiled
 from ferl.agents.sarsa import DivergedError, SarsaLambda, check_env
+from ferl.checks import episode_count
 from ferl.engine.digit_floor import run_digit_floor
 from ferl.engine.visual_navigation import run_visual_navigation
 from ferl.tasks import TASKS, task_of_env
@@ -158,8 +159,7 @@ def run(
     (:func:`ferl.engine.checkpoint.restore_checkpoint`): no first reset, and the first episode starts as
     every later episode does (its images, or the robot's pose and goal, drawn anew).
     """
-    if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 0:
-        raise ValueError(f"n_episodes must be an integer >= 0, got {n_episodes!r}")
+    n_episodes = episode_count(n_episodes)
     run_chunk, max_steps = _compiled_loop(env)
     check_env(agent.approximator, env)
     if run_chunk is None:

@@ -22,7 +22,6 @@ settings of each task (gamma, episodes, tauk, its environment options) come from
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 from dataclasses import dataclass, field
 
@@ -33,6 +32,7 @@ from ferl import tasks as tasks_
 from ferl.agents.traces import TRACE_TYPES
 from ferl.approximators.base import PAPER_WEIGHT_INIT_STD
 from ferl.approximators.rbm import DEFAULT_SCALE_ALPHA, resolve_scale
+from ferl.checks import number
 
 TASKS = tuple(tasks_.TASKS)
 METHODS = tuple(methods_.METHODS)
@@ -92,20 +92,6 @@ class RunConfig:
             if out[name] == default:
                 del out[name]
         return out
-
-
-def _number(name, value, *, low=-math.inf, high=math.inf, low_open=False, integer=False):
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    if not isinstance(value, int | np.integer) and not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if integer and value != int(value):
-        raise ValueError(f"{name} must be an integer, got {value!r}")
-    too_low = value <= low if low_open else value < low
-    if too_low or value > high:
-        lo = "(" if low_open else "["
-        raise ValueError(f"{name} must be in {lo}{low}, {high}], got {value!r}")
-    return int(value) if integer else float(value)
 
 
 def env_defaults(task) -> dict:
@@ -181,19 +167,19 @@ def resolve_config(
         raise ValueError(f"traces must be one of {', '.join(TRACE_TYPES)}, got {traces!r}")
     env_kwargs = normalize_env_kwargs(task, env_kwargs or {})
     episodes = task_spec.default_episodes if episodes is None else episodes
-    episodes = _number("episodes", episodes, low=1, high=MAX_EPISODES, integer=True)
-    seed = _number("seed", seed, low=0, high=2**63 - 1, integer=True)
+    episodes = number("episodes", episodes, low=1, high=MAX_EPISODES, integer=True)
+    seed = number("seed", seed, low=0, high=2**63 - 1, integer=True)
     if tau0 is None:
         tau0 = DEFAULT_TAU0
     if tauk is None:
         tauk = task_spec.default_tauk(method)
-    tau0 = _number("tau0", tau0, low=0.0, low_open=True)
-    tauk = _number("tauk", tauk, low=0.0)
-    gamma = _number("gamma", task_spec.gamma if gamma is None else gamma, low=0.0, high=1.0)
-    lam = _number("lam", LAMBDA if lam is None else lam, low=0.0, high=1.0)
-    hidden = _number("hidden", HIDDEN if hidden is None else hidden, low=1, integer=True)
-    bias_init_std = _number("bias_init_std", bias_init_std, low=0.0)
-    weight_init_std = _number("weight_init_std", weight_init_std, low=0.0)
+    tau0 = number("tau0", tau0, low=0.0, low_open=True)
+    tauk = number("tauk", tauk, low=0.0)
+    gamma = number("gamma", task_spec.gamma if gamma is None else gamma, low=0.0, high=1.0)
+    lam = number("lam", LAMBDA if lam is None else lam, low=0.0, high=1.0)
+    hidden = number("hidden", HIDDEN if hidden is None else hidden, low=1, integer=True)
+    bias_init_std = number("bias_init_std", bias_init_std, low=0.0)
+    weight_init_std = number("weight_init_std", weight_init_std, low=0.0)
     n_inputs = task_spec.n_inputs(env_kwargs)
     _check_memory(n_inputs, hidden, dtype)
     if not spec.has_scale:
@@ -205,15 +191,15 @@ def resolve_config(
         scale, learnable = resolve_scale(spec.default_scale if scale is None else scale, n_inputs, hidden)
         if scale_alpha is None:
             scale_alpha = DEFAULT_SCALE_ALPHA if learnable else 0.0
-        scale_alpha = _number("scale_alpha", scale_alpha, low=0.0)
+        scale_alpha = number("scale_alpha", scale_alpha, low=0.0)
         if learnable and scale_alpha == 0.0:
             raise ValueError("scale_alpha must be > 0 for scale='learnable' (it is Z's step size)")
-        scale = _number("scale", scale, low=0.0, low_open=True)
+        scale = number("scale", scale, low=0.0, low_open=True)
         if scale_alpha > 0.0 and scale < 1.0:
             raise ValueError(f"a learned Z starts at 1 or above, got scale={scale!r}")
     if alpha is None:
         alpha = spec.default_alpha(scale)
-    alpha = _number("alpha", alpha, low=0.0, low_open=True)
+    alpha = number("alpha", alpha, low=0.0, low_open=True)
     return RunConfig(
         task=task,
         method=method,
