@@ -16,9 +16,9 @@ import time
 import gymnasium as gym
 import numpy as np
 
+from ferl import methods as methods_
 from ferl.agents.sarsa import SarsaLambda
-from ferl.approximators.free_energy import FreeEnergyQ
-from ferl.approximators.neural_net import NeuralNetQ
+from ferl.approximators.base import PAPER_WEIGHT_INIT_STD
 from ferl.engine import run as run_engine
 from ferl.experiments.config import METHODS, resolve_config
 from ferl.experiments.train import make_agent
@@ -95,11 +95,9 @@ def one_hot_frozen_lake():
 
 
 def _frozen_lake_agent(method, seed):
-    if method == "nnrl":
-        q, alpha = NeuralNetQ(16, 4, 20, seed=seed), 0.001
-    else:
-        q = FreeEnergyQ(16, 4, 20, scale="sqrt_inputs" if method == "scaled-ferl" else 1.0, seed=seed)
-        alpha = 0.01 * q.scale if method == "scaled-ferl" else 0.001
+    spec = methods_.method(method)
+    q = spec.make(16, 4, 20, seed=seed, weight_init_std=PAPER_WEIGHT_INIT_STD)
+    alpha = spec.default_alpha(q.scale if spec.has_scale else None)
     return SarsaLambda(q, alpha=alpha, gamma=0.96, lam=0.8, tau0=0.5, tauk=0.01, seed=seed + 1)
 
 
