@@ -14,28 +14,13 @@ import math
 
 import numpy as np
 import pytest
+from approximator_reference import STATE_IDS, finite_difference, sigmoid, states
 
 from ferl.approximators import ExpectedEnergyQ, FreeEnergyQ, load_approximator
 from ferl.approximators.expected_energy import expected_energy_bruteforce
 
 N, A, K = 12, 3, 5
 PARAM_NAMES = ("W", "U", "b_state", "b_action", "b_hidden")
-
-
-def sigmoid(z):
-    return 1.0 / (1.0 + np.exp(-z))
-
-
-def states(n=N, seed=0):
-    """A binary, a real-valued [0, 1], an all-zero and an all-one state."""
-    rng = np.random.default_rng(seed)
-    binary = (rng.random(n) < 0.5).astype(np.float64)
-    real = rng.uniform(0.0, 1.0, n)
-    real[rng.random(n) < 0.3] = 0.0
-    return [binary, real, np.zeros(n), np.ones(n)]
-
-
-STATE_IDS = ["binary", "real", "zeros", "ones"]
 
 
 def model(scale=1.0, seed=1, bias_init_std=0.7, n_hidden=K, **kwargs):
@@ -118,20 +103,6 @@ def test_scale_divides():
 
 
 # ------------------------------------------------------------------------------------------- gradients
-
-
-def finite_difference(m, s, a, name, eps=1e-6):
-    p = m.params[name]
-    g = np.zeros_like(p)
-    for ix in np.ndindex(p.shape):
-        old = p[ix]
-        p[ix] = old + eps
-        up = m.values(s)[a]
-        p[ix] = old - eps
-        down = m.values(s)[a]
-        p[ix] = old
-        g[ix] = (up - down) / (2 * eps)
-    return g
 
 
 @pytest.mark.parametrize("scale", [1.0, "sqrt_inputs"])

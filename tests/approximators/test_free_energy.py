@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from approximator_reference import STATE_IDS, finite_difference, sigmoid, states
 
 from ferl.approximators.base import load_approximator
 from ferl.approximators.free_energy import FreeEnergyQ, free_energy_eq4
@@ -20,22 +21,6 @@ from ferl.approximators.neural_net import NeuralNetQ
 
 N, A, K = 12, 3, 4
 PARAM_NAMES = ("W", "U", "b_state", "b_action", "b_hidden")
-
-
-def sigmoid(z):
-    return 1.0 / (1.0 + np.exp(-z))
-
-
-def states(n=N, seed=0):
-    """A binary, a real-valued [0, 1], an all-zero and an all-one state."""
-    rng = np.random.default_rng(seed)
-    binary = (rng.random(n) < 0.5).astype(np.float64)
-    real = rng.uniform(0.0, 1.0, n)
-    real[rng.random(n) < 0.3] = 0.0
-    return [binary, real, np.zeros(n), np.ones(n)]
-
-
-STATE_IDS = ["binary", "real", "zeros", "ones"]
 
 
 def model(scale=1.0, seed=1, bias_init_std=0.7, n_hidden=K):
@@ -196,20 +181,6 @@ def test_same_seed_same_params_different_seed_differs():
 
 
 # ------------------------------------------------------------------------------------------- gradients
-
-
-def finite_difference(m, s, a, name, eps=1e-6):
-    p = m.params[name]
-    g = np.zeros_like(p)
-    for ix in np.ndindex(p.shape):
-        old = p[ix]
-        p[ix] = old + eps
-        up = m.values(s)[a]
-        p[ix] = old - eps
-        down = m.values(s)[a]
-        p[ix] = old
-        g[ix] = (up - down) / (2 * eps)
-    return g
 
 
 @pytest.mark.parametrize("scale", [1.0, "sqrt_inputs"])

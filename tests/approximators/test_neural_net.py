@@ -10,26 +10,12 @@ import math
 
 import numpy as np
 import pytest
+from approximator_reference import STATE_IDS, finite_difference, sigmoid, states
 
 from ferl.approximators.base import load_approximator
 from ferl.approximators.neural_net import NeuralNetQ
 
 N, A, K = 12, 3, 4
-
-
-def sigmoid(z):
-    return 1.0 / (1.0 + np.exp(-z))
-
-
-def states(n=N, seed=0):
-    rng = np.random.default_rng(seed)
-    binary = (rng.random(n) < 0.5).astype(np.float64)
-    real = rng.uniform(0.0, 1.0, n)
-    real[rng.random(n) < 0.3] = 0.0
-    return [binary, real, np.zeros(n), np.ones(n)]
-
-
-STATE_IDS = ["binary", "real", "zeros", "ones"]
 
 
 def model(seed=1):
@@ -63,20 +49,6 @@ def test_hidden_by_hand_and_action_independent(s):
     np.testing.assert_allclose(h, sigmoid(s @ m.params["W"]), rtol=1e-13)
     for a in range(A):
         np.testing.assert_array_equal(m.hidden(s, a), h)
-
-
-def finite_difference(m, s, a, name, eps=1e-6):
-    p = m.params[name]
-    g = np.zeros_like(p)
-    for ix in np.ndindex(p.shape):
-        old = p[ix]
-        p[ix] = old + eps
-        up = m.values(s)[a]
-        p[ix] = old - eps
-        down = m.values(s)[a]
-        p[ix] = old
-        g[ix] = (up - down) / (2 * eps)
-    return g
 
 
 @pytest.mark.parametrize("s", states()[:2] + states()[3:], ids=["binary", "real", "ones"])

@@ -15,6 +15,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from approximator_reference import states as all_states
 from gymnasium import spaces
 
 import ferl  # noqa: F401  (registers ferl/DigitFloor-v0)
@@ -31,12 +32,9 @@ N, A, K = 12, 3, 4
 RBM_CLASSES = [FreeEnergyQ, ExpectedEnergyQ]
 
 
-def states(n=N, seed=0):
-    rng = np.random.default_rng(seed)
-    binary = (rng.random(n) < 0.5).astype(np.float64)
-    real = rng.uniform(0.0, 1.0, n)
-    real[rng.random(n) < 0.3] = 0.0
-    return [binary, real]
+def states():
+    """The binary and the real-valued test state."""
+    return all_states(N)[:2]
 
 
 def learnable(cls, seed=1, **kwargs):
