@@ -70,6 +70,13 @@ def _remember(m, tr, idx, val, nnz):
         tr.state_idx[n] = idx[n]
         tr.state_val[n] = val[n]
     tr.state_nnz[0] = nnz
+    _cache_forward(m, tr)
+
+
+@kernel(inline="always")
+def _cache_forward(m, tr):
+    """The pre-activations of the state whose row sums are in ``tr.sums``, under the current parameters,
+    into ``tr.fwd`` (and its state-bias term), marked valid."""
     tr.fwd_info[1] = protocol.pre_activations(m, tr.sums, tr.scalars[1], tr.fwd)
     tr.fwd_info[0] = 1.0
 
@@ -119,8 +126,7 @@ def sarsa_step(m, tr, action, reward, terminal, nidx, nval, nnnz, gamma, lam, al
     idx, val, nnz = tr.state_idx, tr.state_val, tr.state_nnz[0]
     if tr.fwd_info[0] != 1.0:
         tr_.input_sums(tr, idx, val, nnz)
-        tr.fwd_info[1] = protocol.pre_activations(m, sums, tr.scalars[1], tr.fwd)
-        tr.fwd_info[0] = 1.0
+        _cache_forward(m, tr)
     # Q_t(s_t, a_t) and the factors of its gradient (eq. 10 / 15) under the current parameters.
     q_sa = protocol.value_and_gradient(m, tr.fwd, tr.fwd_info[1], action, g, step[width:])
     if not math.isfinite(q_sa):
@@ -262,10 +268,6 @@ class DivergedError(RuntimeError):
         self.episode = episode
 
 
-def _check_rate(name, value, low, high, low_open=False):
-    return number(name, value, low=low, high=high, low_open=low_open)
-
-
 class SarsaLambda:
     """Gradient-descent Sarsa(lambda) with eligibility traces and softmax exploration (eq. 1-3, 7-14).
 
@@ -305,11 +307,11 @@ class SarsaLambda:
         if not isinstance(approximator, ActionValueFunction):
             raise ValueError(f"approximator must be a FreeEnergyQ or NeuralNetQ, got {approximator!r}")
         self.approximator = approximator
-        self.alpha = _check_rate("alpha", alpha, 0.0, math.inf, low_open=True)
-        self.gamma = _check_rate("gamma", gamma, 0.0, 1.0)
-        self.lam = _check_rate("lam", lam, 0.0, 1.0)
-        self.tau0 = _check_rate("tau0", tau0, 0.0, math.inf, low_open=True)
-        self.tauk = _check_rate("tauk", tauk, 0.0, math.inf)
+        self.alpha = number("alpha", alpha, low=0.0, low_open=True)
+        self.gamma = number("gamma", gamma, low=0.0, high=1.0)
+        self.lam = number("lam", lam, low=0.0, high=1.0)
+        self.tau0 = number("tau0", tau0, low=0.0, low_open=True)
+        self.tauk = number("tauk", tauk, low=0.0)
         self.rng = np.random.default_rng(seed)
         self.episodes_done = 0
         # W and b_state become views of traces.layer; a bad trace type is refused before that
@@ -358,7 +360,7 @@ class SarsaLambda:
         """An action for ``state``: softmax (eq. 13) at temperature ``tau`` (default: the current schedule
         value), or with ``tau=0`` the greedy action argmax_a Q(s, a), ties to the lowest action index (no draw
         from the learner's random stream)."""
-        tau = self.temperature() if tau is None else _check_rate("tau", tau, 0.0, math.inf)
+        tau = self.temperature() if tau is None else number("tau", tau, low=0.0)
         if tau == 0.0:
             return self.approximator.greedy_action(state)
         idx, val = as_sparse(state, self.approximator.n_inputs)

@@ -89,7 +89,13 @@ def exp_neg(t):
 @kernel(inline="always")
 def sigmoid(z):
     """Eq. 6, stable for large |z|: 1 / (1 + e^-z) for z >= 0, e^z / (1 + e^z) below (a select, no branch)."""
-    e = exp_neg(abs(z))
+    return sigmoid_given_exp(z, exp_neg(abs(z)))
+
+
+@kernel(inline="always")
+def sigmoid_given_exp(z, e):
+    """sigma(z) from e = e^-|z| (computed already, e.g. in a loop of its own that vectorizes), without
+    cancellation on either side. (At z = 0 both sides give 1/2.)"""
     return (1.0 if z >= 0.0 else e) / (1.0 + e)
 
 

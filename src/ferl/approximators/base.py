@@ -41,9 +41,6 @@ def as_sparse(state, n_inputs):
 PAPER_WEIGHT_INIT_STD = math.sqrt(0.001)
 
 
-check_positive_int = checks.positive_int
-
-
 class ActionValueFunction:
     """Base of ferl's action-value functions (:class:`FreeEnergyQ`, :class:`ExpectedEnergyQ`,
     :class:`NeuralNetQ`): Q(s, .) for a flat state, discrete actions.
@@ -53,9 +50,9 @@ class ActionValueFunction:
     """
 
     def __init__(self, n_inputs: int, n_actions: int, n_hidden: int, seed: Seed) -> None:
-        self.n_inputs = check_positive_int("n_inputs", n_inputs)
-        self.n_actions = check_positive_int("n_actions", n_actions)
-        self.n_hidden = check_positive_int("n_hidden", n_hidden)
+        self.n_inputs = checks.positive_int("n_inputs", n_inputs)
+        self.n_actions = checks.positive_int("n_actions", n_actions)
+        self.n_hidden = checks.positive_int("n_hidden", n_hidden)
         self._init_rng = np.random.default_rng(seed)
         self.params: dict[str, np.ndarray] = {}
 

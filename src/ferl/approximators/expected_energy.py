@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from ferl.approximators import protocol
-from ferl.approximators.activations import exp_neg
+from ferl.approximators.activations import exp_neg, sigmoid_given_exp
 from ferl.approximators.base import State
 from ferl.approximators.rbm import (
     RBMActionValues,
@@ -49,12 +49,6 @@ class ExpectedEnergyModel(RBMModel):
 
 
 @kernel(inline="always")
-def _sigma_of(z, e):
-    """sigma(z) from e = e^-|z|, without cancellation on either side."""
-    return (1.0 if z > 0.0 else e) / (1.0 + e)
-
-
-@kernel(inline="always")
 def ee_action_value(U, b_action, scale, x, bias, a, e):
     """Q(s, a) = (sum_k z_k sigma(z_k) + sum_i b_i s_i + b_a) / Z from the state terms; ``e`` is K scratch."""
     K = x.shape[0]
@@ -63,7 +57,7 @@ def ee_action_value(U, b_action, scale, x, bias, a, e):
     total = bias + b_action[a]
     for k in range(K):
         z = x[k] + U[a, k]
-        total += z * _sigma_of(z, e[k])
+        total += z * sigmoid_given_exp(z, e[k])
     return total / scale
 
 
@@ -86,7 +80,7 @@ def ee_value_and_gradient(m, x, bias, a, g, grad_in):
     total = bias + m.b_action[a]
     for k in range(K):
         z = x[k] + U[a, k]
-        s = _sigma_of(z, g[k])
+        s = sigmoid_given_exp(z, g[k])
         total += z * s
         g[k] = s * (1.0 + z * (1.0 - s)) / scale  # dSiLU(z_k) / Z
         grad_in[k] = g[k]
