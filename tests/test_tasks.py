@@ -97,3 +97,36 @@ def test_empty_records_have_the_tasks_keys():
         records = runner.empty_records(spec.record_keys)
         assert tuple(records) == runner.RECORD_KEYS + spec.record_keys
         assert all(v.size == 0 for v in records.values())
+
+
+def test_the_setting_a_study_varies_is_read_from_the_recorded_config():
+    grid, robot = tasks.task("gridworld"), tasks.task("robot")
+    assert grid.setting({"tau0": 1, "tauk": 0.001, "env_kwargs": {}}) == (1.0, 0.001)
+    assert robot.setting({"tau0": 0.5, "tauk": 0.01, "env_kwargs": {"n_goals": 2}}) == (2,)
+    assert robot.setting({"tau0": 0.5, "tauk": 0.01}) == (4,)  # runs that did not record it: the default
+    assert grid.setting_label((0.5, 0.01)) == "τ0 = 0.5, τk = 0.01"
+    assert (robot.setting_label((1,)), robot.setting_label((3,))) == ("1 goal", "3 goals")
+    schedules = [(1.0, 0.0005), (0.5, 0.001), (1.0, 0.01), (0.5, 0.01)]
+    paper_order = [(0.5, 0.01), (0.5, 0.001), (1.0, 0.01), (1.0, 0.0005)]
+    assert sorted(schedules, key=grid.setting_order) == paper_order
+    assert sorted([(4,), (1,), (2,)], key=robot.setting_order) == [(1,), (2,), (4,)]
+    assert len(grid.setting_headers) == len(grid.setting({"tau0": 0.5, "tauk": 0.01}))
+    assert len(robot.setting_headers) == 1
+    assert (grid.curve_column, robot.curve_column) == ("reward", "steps")
+    assert (grid.reward_reaches_one, robot.reward_reaches_one) == (True, False)
+
+
+def test_each_task_writes_its_own_lines_of_ferl_evaluate():
+    from ferl.analysis.evaluate import RunEvaluation
+
+    grid_eval = RunEvaluation("gridworld", 0.0, {}, True, 0.9875)
+    assert tasks.task("gridworld").evaluation_rows(grid_eval) == [
+        ("success (greedy optimal for all 160 images)", "True"),
+        ("greedy optimal fraction", "0.988"),
+    ]
+    pairs = [{"from_centre_reached": True}, {"from_centre_reached": False}, {"from_centre_reached": True}]
+    robot_eval = RunEvaluation("robot", 0.1, {}, False, pairs=pairs)
+    assert tasks.task("robot").evaluation_rows(robot_eval) == [
+        ("success (every pair reached from its area centre)", "False"),
+        ("pairs reached from the area centres", "2 of 3"),
+    ]

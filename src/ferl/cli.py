@@ -22,9 +22,10 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from ferl import methods as methods_
+from ferl import tasks
 from ferl.approximators.base import PAPER_WEIGHT_INIT_STD
 from ferl.approximators.rbm import DEFAULT_SCALE_ALPHA, SCALE_RULES
-from ferl.experiments.config import DEFAULT_TAU0, GAMMA, GRIDWORLD_DEFAULT_TAUK, HIDDEN, LAMBDA, ROBOT_TAUK
+from ferl.experiments.config import DEFAULT_TAU0, GRIDWORLD_DEFAULT_TAUK, HIDDEN, LAMBDA, ROBOT_TAUK
 from ferl.experiments.interrupts import Terminated, raise_on_sigterm
 
 app = typer.Typer(
@@ -210,7 +211,7 @@ def _tauk_opt(default):
 
 
 def _gamma_opt(task):
-    return typer.Option(help="Discount factor gamma.", show_default=f"Table 1: {GAMMA[task]:g}")
+    return typer.Option(help="Discount factor gamma.", show_default=f"Table 1: {tasks.task(task).gamma:g}")
 
 
 def _scale_value(scale):
@@ -961,7 +962,7 @@ def animate(
     """Record the end-of-learning policy of a finished robot run as an animation of one episode."""
     import gymnasium as gym
 
-    from ferl.agents.sarsa import softmax_sample
+    from ferl.agents.sarsa import softmax_sample, temperature
     from ferl.analysis.robot_trajectories import FACING_WALL, start_area_centre
     from ferl.envs.robot_world import CORNERS
     from ferl.envs.visual_navigation import record_episode
@@ -988,7 +989,7 @@ def animate(
         fail(f"{run_dir}: cannot load the run: {exc}")
     approximator = stored.approximator
     # The end-of-learning softmax policy, as for Figure 8 (see ferl.analysis.robot_trajectories).
-    tau = stored.config.tau0 / (1.0 + stored.config.tauk * stored.summary["episodes_done"])
+    tau = temperature(stored.config.tau0, stored.config.tauk, stored.summary["episodes_done"])
     rng = np.random.default_rng(seed)
 
     def policy(obs):
@@ -1053,13 +1054,7 @@ def evaluate(
     rows = [("policy", policy), ("episodes played", str(len(ev.episodes["steps"])))]
     rows.append(("reached the goal", f"{ev.reached_fraction:.1%}" if len(ev.episodes["steps"]) else "-"))
     rows.append(("mean steps to the goal (episodes that reached it)", _fmt_steps(ev.mean_steps_to_goal)))
-    if ev.task == "gridworld":
-        rows.append(("success (greedy optimal for all 160 images)", str(ev.success)))
-        rows.append(("greedy optimal fraction", f"{ev.greedy_optimal_fraction:.3f}"))
-    else:
-        solved = sum(p["from_centre_reached"] for p in ev.pairs)
-        rows.append(("success (every pair reached from its area centre)", str(ev.success)))
-        rows.append(("pairs reached from the area centres", f"{solved} of {len(ev.pairs)}"))
+    rows += tasks.task(ev.task).evaluation_rows(ev)
     for key, value in rows:
         table.add_row(key, value)
     console.print(table)

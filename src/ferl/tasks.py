@@ -4,7 +4,10 @@ A task is a Gymnasium environment (its id, entry point and step cap), the size o
 Table 1 settings (gamma, the default number of episodes, the default temperature discount rate tauk of
 eq. 14), the environment options a run always records, the records its compiled loop adds to the common
 ones, that compiled loop (driven by ``ferl.engine.runner``), and how a finished run is evaluated for its
-summary (``run.json``). ``ferl.experiments`` asks the task instead of branching on its name.
+summary (``run.json``), how a learned policy is evaluated afterwards (``ferl evaluate``), and how reports
+name the task and the setting a study varies in it (the schedule of eq. 14 on the digit floor, the number of
+goals on the robot task). ``ferl.experiments`` and ``ferl.analysis`` ask the task instead of branching on its
+name.
 
 =========  ==========================  =========  =====  ========  ===========================
 task       environment                 step cap   gamma  episodes  tauk
@@ -49,6 +52,16 @@ class Task:
     record_keys: tuple[str, ...] = ()
     chunk: str = ""  # the name in ferl.engine.runner of the driver of the task's compiled loop
     tauk: float | None = None  # Table 1's tauk of eq. 14 for every method; None: per method
+    # --- how reports show the task -----------------------------------------------------------------
+    title: str = ""  # the task in words
+    setting_headers: tuple[str, ...] = ()  # table headers of the entries of :meth:`setting`
+    #: The per-episode column of the reports' learning curves, its axis label and whether on a log axis.
+    curve_column: str = "reward"
+    curve_label: str = "average reward"
+    curve_log_scale: bool = False
+    #: Whether a run's reward per episode reaches 1 when it has learned, so that "episodes to average
+    #: reward 0.95" measures learning speed (the digit floor's goal reward; the robot's reward is not so).
+    reward_reaches_one: bool = False
 
     @property
     def env_class(self) -> type:
@@ -84,6 +97,27 @@ class Task:
         as ``episodes.parquet`` holds them); ``diverged``: the run stopped at a NaN or infinite Q."""
         raise NotImplementedError
 
+    def evaluate_policy(self, approximator, env, tau: float, episodes: int, seed):
+        """``ferl.analysis.evaluate.RunEvaluation`` of a learned policy at temperature ``tau`` (0: greedy):
+        ``episodes`` played episodes and the task's success criterion."""
+        raise NotImplementedError
+
+    def evaluation_rows(self, evaluation) -> list[tuple[str, str]]:
+        """The task's own lines of ``ferl evaluate``'s table for ``evaluation`` (a ``RunEvaluation``)."""
+        raise NotImplementedError
+
+    def setting(self, config: dict) -> tuple:
+        """The setting of the task that a study of it varies, from a run's recorded ``config``."""
+        raise NotImplementedError
+
+    def setting_label(self, value: tuple) -> str:
+        """:meth:`setting` ``value`` in words, for figure titles."""
+        raise NotImplementedError
+
+    def setting_order(self, value: tuple) -> tuple:
+        """Sort key of :meth:`setting` values: the paper's order."""
+        return value
+
 
 @dataclass(frozen=True)
 class DigitFloorTask(Task):
@@ -107,6 +141,33 @@ class DigitFloorTask(Task):
         return Evaluation(
             {"success": evaluation.success, "greedy_optimal_fraction": evaluation.optimal_fraction}
         )
+
+    def evaluate_policy(self, approximator, env, tau: float, episodes: int, seed):
+        """Section 3.1's criterion (``evaluate_greedy`` on the run's image sets: ``env`` is reset with its
+        seed) and ``episodes`` played from the environment's own random stream."""
+        from ferl.analysis.digit_floor import evaluate_greedy
+        from ferl.analysis.evaluate import RunEvaluation, play
+
+        criterion = evaluate_greedy(approximator, env)
+        played = play(approximator, env, episodes, tau=tau, seed=seed)
+        return RunEvaluation(self.name, tau, played, criterion.success, criterion.optimal_fraction)
+
+    def evaluation_rows(self, evaluation) -> list[tuple[str, str]]:
+        return [
+            ("success (greedy optimal for all 160 images)", str(evaluation.success)),
+            ("greedy optimal fraction", f"{evaluation.greedy_optimal_fraction:.3f}"),
+        ]
+
+    def setting(self, config: dict) -> tuple:
+        """The temperature schedule of eq. 14, ``(tau0, tauk)``."""
+        return (float(config["tau0"]), float(config["tauk"]))
+
+    def setting_label(self, value: tuple) -> str:
+        return f"τ0 = {value[0]:g}, τk = {value[1]:g}"
+
+    def setting_order(self, value: tuple) -> tuple:
+        """The paper's order (Figure 4, Table 2): tau0 ascending, then tauk descending."""
+        return (value[0], -value[1])
 
 
 @dataclass(frozen=True)
@@ -149,13 +210,42 @@ class RobotTask(Task):
         summary["policy_success_fraction"] = policy_success(approximator, env, tau=tau)
         return Evaluation(summary, trajectories)
 
+    def evaluate_policy(self, approximator, env, tau: float, episodes: int, seed):
+        """``episodes`` played from ``env`` reset with ``seed`` (starts, goals, wheel noise), and for every
+        (start area, goal) pair the episode from the area's centre (``ferl.analysis.evaluate``): success is
+        every pair reached from its centre."""
+        from ferl.analysis.evaluate import RunEvaluation, pair_rows, play
+
+        env.reset(seed=seed)
+        played = play(approximator, env, episodes, tau=tau, seed=seed)
+        pairs = pair_rows(approximator, env, played, tau, seed)
+        success = all(p["from_centre_reached"] for p in pairs)
+        return RunEvaluation(self.name, tau, played, success, pairs=pairs)
+
+    def evaluation_rows(self, evaluation) -> list[tuple[str, str]]:
+        solved = sum(p["from_centre_reached"] for p in evaluation.pairs)
+        return [
+            ("success (every pair reached from its area centre)", str(evaluation.success)),
+            ("pairs reached from the area centres", f"{solved} of {len(evaluation.pairs)}"),
+        ]
+
+    def setting(self, config: dict) -> tuple:
+        """The number of goals, ``(n_goals,)`` (4 when the run did not record it)."""
+        return (int(config.get("env_kwargs", {}).get("n_goals", 4)),)
+
+    def setting_label(self, value: tuple) -> str:
+        return f"{value[0]} goal{'s' if value[0] != 1 else ''}"
+
 
 _TABLE = (
     DigitFloorTask("gridworld", "ferl/DigitFloor-v0", "ferl.envs.digit_floor:DigitFloorEnv", max_steps=1000,
-                   gamma=0.96, default_episodes=10_000, chunk="digit_floor_chunk", tauk=0.01),
+                   gamma=0.96, default_episodes=10_000, chunk="digit_floor_chunk", tauk=0.01,
+                   title="digit floor", setting_headers=("τ0", "τk"), reward_reaches_one=True),
     RobotTask("robot", "ferl/VisualNavigation-v0", "ferl.envs.visual_navigation:VisualNavigationEnv",
               max_steps=2000, gamma=0.98, default_episodes=2_000, always_recorded=("n_goals",),
-              record_keys=("goal", "collisions", "start_area"), chunk="visual_navigation_chunk"),
+              record_keys=("goal", "collisions", "start_area"), chunk="visual_navigation_chunk",
+              title="robot navigation", setting_headers=("goals",), curve_column="steps",
+              curve_label="steps to goal", curve_log_scale=True),
 )  # fmt: skip
 
 TASKS: dict[str, Task] = {t.name: t for t in _TABLE}

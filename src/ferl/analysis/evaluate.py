@@ -9,7 +9,9 @@ episode), the policy the run's own evaluation and Figure 8 use. Besides the play
   non-goal states (``ferl.analysis.digit_floor.evaluate_greedy``, greedy by definition);
 - robot: for every (starting area, goal) pair, the episode from the centre of the area facing the outer
   wall (``ferl.analysis.robot_trajectories``: reached, steps), and the played episodes of that pair
-  (the paper's run fails when some pair is not learned, section 3.2).
+  (the paper's run fails when some pair is not learned, section 3.2): :func:`pair_rows`.
+
+Which of the two a run gets is its task's (``ferl.tasks.Task.evaluate_policy``).
 """
 
 from __future__ import annotations
@@ -18,8 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ferl import tasks
 from ferl.agents.sarsa import softmax_sample, temperature
-from ferl.analysis.digit_floor import evaluate_greedy
 from ferl.analysis.robot_trajectories import FACING_WALL, policy_trajectory, start_area_centre
 from ferl.envs.robot_world import CORNERS, START_AREAS, start_area_of
 
@@ -84,7 +86,9 @@ def play(approximator, env, n_episodes, *, tau=0.0, seed=None):
     return {k: np.array(out[k], dtype=bool if k == "reached" else None) for k in keys}
 
 
-def _pairs(approximator, env, played, tau, seed):
+def pair_rows(approximator, env, played, tau, seed):
+    """Per (start area, goal) pair of a robot ``env``: whether the episode from the area's centre facing its
+    outer wall reaches the goal and in how many steps, and how the ``played`` episodes of that pair did."""
     world = env.unwrapped.world
     rows = []
     for area in START_AREAS:
@@ -120,11 +124,4 @@ def evaluate_run(run, episodes=100, *, greedy=False, seed=0):
     stored = load_run(run) if not hasattr(run, "approximator") else run
     config, approximator, env = stored.config, stored.approximator, stored.env
     tau = 0.0 if greedy else temperature(config.tau0, config.tauk, stored.summary["episodes_done"])
-    if config.task == "gridworld":
-        criterion = evaluate_greedy(approximator, env)  # the run's image sets: env is reset with its seed
-        played = play(approximator, env, episodes, tau=tau, seed=seed)
-        return RunEvaluation("gridworld", tau, played, criterion.success, criterion.optimal_fraction)
-    env.reset(seed=seed)  # the starts, goals and wheel noise of the played episodes
-    played = play(approximator, env, episodes, tau=tau, seed=seed)
-    pairs = _pairs(approximator, env, played, tau, seed)
-    return RunEvaluation("robot", tau, played, all(p["from_centre_reached"] for p in pairs), pairs=pairs)
+    return tasks.task(config.task).evaluate_policy(approximator, env, tau, episodes, seed)

@@ -25,7 +25,7 @@ import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 
-from ferl.analysis.figure4 import schedule_key, schedule_label
+from ferl import tasks
 from ferl.analysis.report_parts import (
     DPI,
     STYLE,
@@ -38,7 +38,6 @@ from ferl.analysis.report_parts import (
     lengths,
     method_color,
     method_key,
-    n_goals,
     ordered_methods,
     pct,
     save_figure,
@@ -51,31 +50,33 @@ CLOSE_TO_ONE = 0.95
 BLOCK = 100
 RULE_ORDER = ("1", "sqrt_inputs", "hidden_aware", "learnable", "none")
 RULE_MARKERS = {"1": "s", "sqrt_inputs": "o", "hidden_aware": "^", "learnable": "D", "none": "x"}
-TASK_NAMES = {"gridworld": "digit floor", "robot": "robot navigation"}
 
 
 # --- shared measures ----------------------------------------------------------------------------------------
 def setting(run):
-    """The task setting a run belongs to: its schedule (digit floor) or its number of goals (robot)."""
-    return run.schedule if run.task == "gridworld" else n_goals(run)
+    """The task setting a run belongs to (``ferl.tasks.Task.setting``): ``(tau0, tauk)`` on the digit
+    floor, ``(n_goals,)`` on the robot task."""
+    return tasks.task(run.task).setting(run.config)
 
 
 def setting_label(task, value):
-    if task == "gridworld":
-        return schedule_label(value)
-    return f"{value} goal{'s' if value != 1 else ''}"
+    return tasks.task(task).setting_label(value)
 
 
-def _setting_cells(task, value):
-    return [f"{value[0]:g}", f"{value[1]:g}"] if task == "gridworld" else [str(value)]
+def _title(task):
+    return tasks.task(task).title
+
+
+def _setting_cells(value):
+    return [f"{v:g}" for v in value]
 
 
 def _setting_headers(task):
-    return ["τ0", "τk"] if task == "gridworld" else ["goals"]
+    return list(tasks.task(task).setting_headers)
 
 
 def _setting_key(task, value):
-    return schedule_key(value) if task == "gridworld" else (value,)
+    return tasks.task(task).setting_order(value)
 
 
 def _spread(values, digits=1):
@@ -182,7 +183,7 @@ def plot_scale_study(cells, path):
                 (line,) = top.plot(xs, rates, **style)
                 bottom.plot(xs, steps, **style)
                 handles.setdefault(_line_name(method, rule), line)
-            top.set_title(f"{TASK_NAMES.get(task, task)}: {setting_label(task, value)}")
+            top.set_title(f"{_title(task)}: {setting_label(task, value)}")
             top.set_ylim(-0.05, 1.05)
             top.grid(alpha=0.3)
             bottom.grid(alpha=0.3)
@@ -209,19 +210,19 @@ def scale_section(runs, figure_dir):
         for (t, value, hidden, rule, method), members in cells.items():
             if t != task:
                 continue
-            episodes = episodes_to_reward(members) if task == "gridworld" else math.nan
+            by_reward = tasks.task(task).reward_reaches_one
             learned = _final(members, "final_scale")
             rows.append([
-                *_setting_cells(task, value), str(hidden), rule, label(method), str(len(members)),
+                *_setting_cells(value), str(hidden), rule, label(method), str(len(members)),
                 _success(members)[0],
-                _episodes_cell(episodes) if task == "gridworld" else "—",
+                _episodes_cell(episodes_to_reward(members)) if by_reward else "—",
                 _spread(_final(members, "final_mean_steps")),
                 _spread(_final(members, "final_mean_reward"), 3),
                 _spread(learned, 2) if learned else "—",
                 _diverged(members),
             ])  # fmt: skip
         tables.append({
-            "caption": f"Scale study, {TASK_NAMES.get(task, task)}: per setting, K and Z rule",
+            "caption": f"Scale study, {_title(task)}: per setting, K and Z rule",
             "headers": [*_setting_headers(task), "K", "Z rule", "method", "runs", "success",
                         f"episodes to reward {CLOSE_TO_ONE}", "final steps", "final reward", "learned Z",
                         "diverged"],
@@ -255,7 +256,8 @@ def plot_extended(task, groups, path, block=BLOCK):
     """Learning curves per setting (a panel each), a line per method: reward (digit floor), steps (robot)."""
     settings = sorted({s for _, s in groups}, key=lambda s: _setting_key(task, s))
     methods = ordered_methods(m for m, _ in groups)
-    column = "reward" if task == "gridworld" else "steps"
+    spec = tasks.task(task)
+    column = spec.curve_column
     columns = min(len(settings), 3)
     rows = math.ceil(len(settings) / columns)
     with matplotlib.rc_context(STYLE):
@@ -281,18 +283,16 @@ def plot_extended(task, groups, path, block=BLOCK):
             ax.set_title(setting_label(task, value))
             ax.grid(alpha=0.3)
             episode_axis(ax)
-            if task == "robot":
+            if spec.curve_log_scale:
                 ax.set_yscale("log")
         for ax in grid[-1, :]:
             ax.set_xlabel("episode")
         for ax in grid[:, 0]:
-            ax.set_ylabel(
-                f"{'average reward' if task == 'gridworld' else 'steps to goal'} per {block} episodes"
-            )
+            ax.set_ylabel(f"{spec.curve_label} per {block} episodes")
         fig.legend(list(handles.values()), list(handles), loc="outside lower center",
                    ncol=min(len(handles), 7), frameon=False)  # fmt: skip
         fig.suptitle(
-            f"Extended comparison, {TASK_NAMES[task]}: mean over runs "
+            f"Extended comparison, {_title(task)}: mean over runs "
             "(shaded ±1 std; dashed: methods after the paper)"
         )
         save_figure(fig, path, DPI)
@@ -301,27 +301,28 @@ def plot_extended(task, groups, path, block=BLOCK):
 
 def extended_section(runs, figure_dir, task):
     """The extended comparison on ``task``: every method at its own settings, the paper's and the new."""
-    title = f"Extended comparison, {TASK_NAMES[task]}: the methods after the paper"
+    title = f"Extended comparison, {_title(task)}: the methods after the paper"
     members = [r for r in runs if r.task == task and is_paper_setting(r)]
     if not has_new_methods(members):
-        return section(title, skipped=f"no {TASK_NAMES[task]} runs of a method beyond the paper's three")
+        return section(title, skipped=f"no {_title(task)} runs of a method beyond the paper's three")
     groups = group(members, lambda r: (r.method, setting(r)))
+    by_reward = tasks.task(task).reward_reaches_one
     path = Path(figure_dir) / f"extended_{task}.png" if figure_dir else None
     figure = plot_extended(task, groups, path) if figure_dir else None
     rows = []
     for m, value in sorted(groups, key=lambda k: (_setting_key(task, k[1]), method_key(k[0]))):
         cell = groups[(m, value)]
         rows.append([
-            *_setting_cells(task, value), label(m), "paper" if is_paper_method(m) else "after the paper",
+            *_setting_cells(value), label(m), "paper" if is_paper_method(m) else "after the paper",
             str(len(cell)), _success(cell)[0],
-            *([_episodes_cell(episodes_to_reward(cell))] if task == "gridworld" else []),
+            *([_episodes_cell(episodes_to_reward(cell))] if by_reward else []),
             _spread(_final(cell, "final_mean_reward"), 3), _spread(_final(cell, "final_mean_steps")),
             _diverged(cell),
         ])  # fmt: skip
     per_setting = {
         "caption": "Per setting and method: success, final reward and steps (mean ± std over runs, range)",
         "headers": [*_setting_headers(task), "method", "", "runs", "success",
-                    *([f"episodes to reward {CLOSE_TO_ONE}"] if task == "gridworld" else []),
+                    *([f"episodes to reward {CLOSE_TO_ONE}"] if by_reward else []),
                     "final reward", "final steps", "diverged"],
         "rows": rows,
     }  # fmt: skip
@@ -356,7 +357,7 @@ def extended_section(runs, figure_dir, task):
         "here.",
         "Run-to-run spread: mean ± std over runs with the range in brackets, of each run's last-100-episode "
         "mean; success: run.json `success`"
-        + (f"; episodes to reward {CLOSE_TO_ONE} as in the scale study." if task == "gridworld" else "."),
+        + (f"; episodes to reward {CLOSE_TO_ONE} as in the scale study." if by_reward else "."),
         f"Episodes per run: {lengths(members)}.",
     ]
     return section(title, text, figure, [per_setting, summary])

@@ -14,6 +14,7 @@ import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 
+from ferl import tasks
 from ferl.analysis import paper_values as pv
 from ferl.analysis.report_parts import (
     DPI,
@@ -44,12 +45,13 @@ EPISODE_TOLERANCE = 0.2
 
 # --- schedules ----------------------------------------------------------------------------------------------
 def schedule_label(schedule):
-    return f"τ0 = {schedule[0]:g}, τk = {schedule[1]:g}"
+    """'τ0 = 0.5, τk = 0.01' (``ferl.tasks``: the digit floor's setting in words)."""
+    return tasks.task("gridworld").setting_label(schedule)
 
 
 def schedule_key(schedule):
     """The paper's order: tau0 ascending, then tauk descending (0.01, 0.001, 0.0005)."""
-    return (schedule[0], -schedule[1])
+    return tasks.task("gridworld").setting_order(schedule)
 
 
 def short_schedules(schedules, limit=4, among=()):

@@ -18,6 +18,7 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
+from ferl import tasks
 from ferl.analysis import extended, figure4, figure5, figure6, figure7, figure8, figure9
 from ferl.analysis import paper_values as pv
 from ferl.analysis.report_parts import (
@@ -25,7 +26,6 @@ from ferl.analysis.report_parts import (
     is_paper_setting,
     label,
     method_key,
-    n_goals,
     robot_runs,
     section,
 )
@@ -106,7 +106,7 @@ def overview_section(runs, problems):
     rows = []
     for (task, method), n in sorted(counts.items(), key=lambda kv: (kv[0][0], method_key(kv[0][1]))):
         members = [r for r in runs if (r.task, r.method) == (task, method)]
-        settings = {r.schedule for r in members} if task == "gridworld" else {n_goals(r) for r in members}
+        settings = {tasks.task(task).setting(r.config) for r in members}
         eps = sorted({r.n_episodes for r in members})
         rows.append(
             [
@@ -209,7 +209,7 @@ def build_sections(runs, figure_dir=None):
             figure8.figure8_section(runs, figure_dir),
             figure9.figure9_section(runs, figure_dir),
         ]
-    for task in ("gridworld", "robot"):
+    for task in tasks.TASKS:
         if extended.has_new_methods([r for r in runs if r.task == task]):
             sections.append(extended.extended_section(runs, figure_dir, task))
     if extended.has_scale_study(everything):

@@ -18,6 +18,7 @@ import matplotlib.ticker
 import numpy as np
 
 from ferl import methods as methods_
+from ferl import tasks
 from ferl.analysis.curves import block_means
 
 DPI = 110
@@ -128,8 +129,9 @@ def robot_runs(runs):
 
 
 def n_goals(run):
-    """A robot run's goal setting: ``config.env_kwargs["n_goals"]``, 4 when absent."""
-    return int(run.config.get("env_kwargs", {}).get("n_goals", 4))
+    """A robot run's goal setting: ``config.env_kwargs["n_goals"]``, 4 when absent (``ferl.tasks``)."""
+    (goals,) = tasks.task("robot").setting(run.config)
+    return goals
 
 
 def group(runs, key):
