@@ -130,3 +130,13 @@ def test_each_task_writes_its_own_lines_of_ferl_evaluate():
         ("success (every pair reached from its area centre)", "False"),
         ("pairs reached from the area centres", "2 of 3"),
     ]
+
+
+def test_named_records_are_the_tasks_and_the_result_files_store_them_as_names():
+    from ferl.envs.robot_world import CORNERS, START_AREAS
+    from ferl.experiments import results
+
+    assert tasks.task("gridworld").named_records == {}
+    assert tasks.task("robot").named_records == {"goal": CORNERS, "start_area": START_AREAS}
+    assert set(tasks.task("robot").named_records) <= set(tasks.task("robot").record_keys)
+    assert results.NAMED_COLUMNS == {"goal": CORNERS, "start_area": START_AREAS}

@@ -86,6 +86,12 @@ class Task:
         """N_s, the length of an observation of the environment with options ``env_kwargs``."""
         raise NotImplementedError
 
+    @property
+    def named_records(self) -> dict[str, tuple[str, ...]]:
+        """Per-episode records of :attr:`record_keys` that are codes of names: ``{record: names by code}``
+        (``episodes.parquet`` stores them as names, ``ferl.experiments.results``)."""
+        return {}
+
     def default_tauk(self, method: str) -> float:
         """Table 1's temperature discount rate tauk (eq. 14) for ``method`` on this task."""
         if self.tauk is None:
@@ -178,6 +184,13 @@ class RobotTask(Task):
         from ferl.envs.robot_world import RobotWorldConfig
 
         return {f.name: f.default for f in dataclasses.fields(RobotWorldConfig)}
+
+    @property
+    def named_records(self) -> dict[str, tuple[str, ...]]:
+        """The goal corner and the start area of each episode (``ferl.envs.robot_world``)."""
+        from ferl.envs.robot_world import CORNERS, START_AREAS
+
+        return {"goal": tuple(CORNERS), "start_area": tuple(START_AREAS)}
 
     def n_inputs(self, env_kwargs) -> int:
         """738 * (5 + G) + 3 with G goals (``n_goals``, default 4)."""

@@ -27,8 +27,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ferl import tasks
 from ferl.atomic import atomic_path, atomic_write_bytes
-from ferl.envs.robot_world import CORNERS, START_AREAS
 
 RUN_FILE = "run.json"
 EPISODES_FILE = "episodes.parquet"
@@ -38,8 +38,9 @@ TRAJECTORIES_FILE = "trajectories.parquet"  # robot task: greedy evaluation path
 CHECKPOINT_FILE = "checkpoint.npz"  # an unfinished run's state at an episode boundary (ferl train --resume)
 #: Files a run.json written before the ``files`` list existed must have.
 LEGACY_REQUIRED = (EPISODES_FILE, PARAMS_FILE)
-#: Columns of ``episodes.parquet`` stored as names: their names by integer code (the engine records codes).
-NAMED_COLUMNS = {"goal": CORNERS, "start_area": START_AREAS}
+#: Columns of ``episodes.parquet`` stored as names: their names by integer code (the engine records codes;
+#: each task names its own, ``ferl.tasks.Task.named_records``).
+NAMED_COLUMNS = {name: names for t in tasks.TASKS.values() for name, names in t.named_records.items()}
 #: Columns of ``episodes.parquet`` that hold counts (int64; older files hold the first two as float64).
 INTEGER_COLUMNS = ("episode", "steps", "collisions")
 
