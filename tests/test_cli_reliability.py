@@ -232,3 +232,21 @@ def test_run_files_are_made_durable(tmp_path, monkeypatch):
         assert events[i - 1][0] == "fsync" and events[i - 1][1].endswith(".tmp" + os.path.splitext(name)[1])
         assert events[i + 1] == ("fsync", run_dir), name
     np.testing.assert_equal(results.is_finished(tmp_path / "R"), True)
+
+
+def test_sweep_takes_a_preset_by_name(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from ferl.cli import _sweep_file
+    from ferl.experiments.sweep_spec import preset_path
+
+    monkeypatch.chdir(tmp_path)
+    assert _sweep_file(Path("gridworld-scale")) == preset_path("gridworld-scale")
+    (tmp_path / "gridworld-scale").write_text("a file of that name is the file")
+    assert _sweep_file(Path("gridworld-scale")) == Path("gridworld-scale")
+    assert _sweep_file(Path("mine.toml")) == Path("mine.toml")  # a missing file: read_sweep_spec says so
+    result = invoke("sweep", "gridworld-scal", "--out", tmp_path / "out")
+    assert result.exit_code == 2
+    message = one_line(result)
+    assert "gridworld-scal: no such sweep file, and no preset named 'gridworld-scal'" in message
+    assert "gridworld-scale" in message and "robot-extended" in message  # the names to choose from

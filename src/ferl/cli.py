@@ -713,7 +713,14 @@ def _write_report(out, notes=None):
 
 @app.command()
 def sweep(
-    config: Annotated[Path, typer.Argument(help="Sweep TOML file (format: ferl.experiments.sweep_spec).")],
+    config: Annotated[
+        Path,
+        typer.Argument(
+            help="Sweep TOML file (format: ferl.experiments.sweep_spec), or the name of a shipped preset "
+            "(ferl/presets: gridworld, gridworld-scale, robot-extended, ...).",
+            metavar="SPEC",
+        ),
+    ],
     out: SweepOutOpt = None,
     jobs: JobsOpt = None,
     backend: BackendOpt = Backend.local,
@@ -725,6 +732,7 @@ def sweep(
     from ferl.experiments.sweep import expand_spec, read_sweep_spec
 
     try:
+        config = _sweep_file(config)
         spec = read_sweep_spec(config)
         _confirm_size(spec, yes)
         configs = expand_spec(spec)
@@ -733,6 +741,18 @@ def sweep(
     outcome = _execute_sweep(configs, out or Path("results") / config.stem, jobs, backend, address, progress)
     if not outcome.ok:
         raise typer.Exit(code=1)
+
+
+def _sweep_file(config: Path) -> Path:
+    """``config`` itself, or the shipped preset it names (a bare name, no such file: ``gridworld-scale``)."""
+    from ferl.experiments.sweep_spec import preset_path
+
+    if config.exists() or config.suffix or len(config.parts) != 1:
+        return config
+    try:
+        return preset_path(str(config))
+    except ValueError as exc:
+        raise ValueError(f"{config}: no such sweep file, and {exc}") from None
 
 
 def _confirm_size(spec, yes):
