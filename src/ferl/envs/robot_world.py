@@ -34,6 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ferl import checks
 from ferl.compiled import jit, kernel
 
 # --- Paper facts (section 2.5): fixed, not parameters -------------------------------------------------
@@ -90,19 +91,6 @@ observation."""
 
 
 # --- Parameters --------------------------------------------------------------------------------------
-
-
-def _check_number(name, value, *, positive=False, nonnegative=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if positive and value <= 0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    if nonnegative and value < 0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return value
 
 
 def _rect_distance(a, b):
@@ -186,10 +174,8 @@ class RobotWorldConfig:
             "proximity_range",
         )
         for name in positive:
-            object.__setattr__(self, name, _check_number(name, getattr(self, name), positive=True))
-        object.__setattr__(
-            self, "wheel_noise", _check_number("wheel_noise", self.wheel_noise, nonnegative=True)
-        )
+            object.__setattr__(self, name, checks.number(name, getattr(self, name), low=0, low_open=True))
+        object.__setattr__(self, "wheel_noise", checks.number("wheel_noise", self.wheel_noise, low=0))
         if self.collision_rule not in COLLISION_RULES:
             raise ValueError(f"collision_rule must be one of {COLLISION_RULES}, got {self.collision_rule!r}")
         half = self.arena_size / 2
