@@ -387,3 +387,15 @@ def test_initial_negative_free_energy_is_about_16_on_the_digit_floor():
     for n_hidden, paper in ((20, 16.0), (100, 80.0)):
         values = [FreeEnergyQ(784, 4, n_hidden, seed=s).values(obs).mean() for s in range(20)]
         assert np.mean(values) == pytest.approx(paper, rel=0.1), n_hidden
+
+
+@pytest.mark.parametrize("cls", [FreeEnergyQ, NeuralNetQ])
+def test_gradient_leaves_the_parameters_as_they_were(cls):
+    q = cls(30, 4, 6, seed=3)
+    before = {k: (v, v.copy()) for k, v in q.params.items()}
+    s = np.zeros(30)
+    s[[2, 7, 11]] = 1.0
+    grad = q.gradient(s, 1)
+    for k, (array, values) in before.items():
+        assert q.params[k] is array and np.array_equal(array, values), k  # the same live arrays, unchanged
+        assert grad[k].shape == array.shape

@@ -184,6 +184,17 @@ def make_traces(params: dict[str, np.ndarray], traces: str = "accumulating") -> 
     )
 
 
+def head_traces(params: dict[str, np.ndarray]) -> Traces:
+    """Zero float64 traces of the head parameters of ``params`` (U or V, b_action, b_hidden, a learned Z) with
+    an empty input layer: what ``add_head_gradient`` writes, for the approximators' Python ``gradient``
+    without a copy of the input weights. ``params`` is not changed."""
+    head = {k: np.zeros(np.shape(v)) for k, v in params.items() if k not in ("W", "b_state")}
+    head["W"] = np.zeros((0, np.shape(params["W"])[1]))
+    if "b_state" in params:
+        head["b_state"] = np.zeros(0)
+    return make_traces(head)
+
+
 @kernel(inline="always")
 def _row(i):
     """A row index as unsigned: Numba then skips the wrap-around code of negative indices."""

@@ -246,7 +246,7 @@ class NeuralNetQ(ActionValueFunction):
         model = self.kernel_model()
         g, grad_in = np.empty(self.n_hidden), np.empty(self.n_hidden)
         q_sa = protocol.value_and_gradient(model, x, 0.0, action, g, grad_in)
-        traces = tr_.make_traces({k: np.array(v, dtype=np.float64) for k, v in self.params.items()})
+        traces = tr_.head_traces(self.params)
         protocol.add_head_gradient(model, traces, action, g, q_sa)
         s = np.zeros(self.n_inputs)
         s[idx] = val

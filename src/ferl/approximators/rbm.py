@@ -250,7 +250,7 @@ class RBMActionValues(ActionValueFunction):
         g = np.empty(self.n_hidden)
         grad_in = np.empty(self.n_hidden + 1)
         q_sa = protocol.value_and_gradient(model, x, bias, action, g, grad_in)
-        traces = tr_.make_traces({k: np.array(v, dtype=np.float64) for k, v in self.params.items()})
+        traces = tr_.head_traces(self.params)
         protocol.add_head_gradient(model, traces, action, g, q_sa)
         s = np.zeros(self.n_inputs)
         s[idx] = val
