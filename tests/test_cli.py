@@ -27,6 +27,25 @@ def test_train_gridworld_smoke(tmp_path):
     summary = json.loads((tmp_path / "run.json").read_text())
     assert summary["episodes_done"] == 30
     assert summary["config"]["method"] == "scaled-ferl"
+    assert "evaluating the learned policy" not in result.output  # --no-progress: no progress lines
+
+
+def test_train_says_when_learning_is_over_and_the_evaluation_begins(tmp_path):
+    from ferl.experiments.config import resolve_config
+    from ferl.experiments.train import train
+
+    result = invoke("train", "gridworld", "--episodes", "20", "--out", str(tmp_path / "cli"))
+    assert result.exit_code == 0, result.output
+    assert "learning done; evaluating the learned policy" in result.output
+    calls = []
+
+    def on_progress(records):
+        calls.append(("progress", len(records["reward"])))
+
+    config = resolve_config("gridworld", "ferl", episodes=20, seed=1)
+    run = train(config, on_progress=on_progress, on_evaluate=lambda: calls.append(("evaluate",)), chunk=10)
+    assert calls == [("progress", 10), ("progress", 20), ("evaluate",)]  # once, after the last episode
+    assert "success" in run.summary
 
 
 @pytest.mark.parametrize("method", ["ferl", "nnrl"])

@@ -233,6 +233,11 @@ def _say_compiling():
     console.print(COMPILING, highlight=False)
 
 
+def _say_evaluating(bar):
+    bar.stop()  # the bar's last line stays; the evaluation has no progress of its own
+    console.print("learning done; evaluating the learned policy ...", highlight=False)
+
+
 def _run_and_report(config, out, progress, overwrite=False, resume=False):
     from ferl.data.mnist import MnistError
     from ferl.experiments import results
@@ -286,6 +291,7 @@ def _run_and_report(config, out, progress, overwrite=False, resume=False):
                     out,
                     on_progress=on_progress,
                     on_compile=_say_compiling,
+                    on_evaluate=partial(_say_evaluating, bar) if progress else None,
                     overwrite=overwrite,
                     resume=resume,
                 )

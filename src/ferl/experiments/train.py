@@ -131,6 +131,7 @@ def train(
     on_progress: Callable[[dict[str, np.ndarray]], None] | None = None,
     chunk: int = 500,
     on_compile: Callable[[], None] | None = None,
+    on_evaluate: Callable[[], None] | None = None,
     overwrite: bool = False,
     resume: bool = False,
     checkpoint: str | os.PathLike | None = None,
@@ -139,7 +140,9 @@ def train(
     """Run one learning run; write its files into ``out_dir`` when given.
 
     ``on_progress(records)`` is called every ``chunk`` episodes with the records so far; ``on_compile()``
-    when the learning loop is compiled before the first episode (it was not in Numba's cache). A run that
+    when the learning loop is compiled before the first episode (it was not in Numba's cache);
+    ``on_evaluate()`` when learning is over and the task's evaluation of the policy begins (seconds on the
+    robot task, more when its kernels compile on first use: nothing else reports progress then). A run that
     diverges stops there and is reported with ``diverged`` and ``diverged_episode`` in its summary.
 
     A finished run in ``out_dir`` is never replaced unless ``overwrite``; every check of the configuration
@@ -203,6 +206,8 @@ def train(
         extra["resumed_at_episode"] = previous.episodes_done
     if getattr(agent.approximator, "learns_scale", False):
         extra["final_scale"] = agent.approximator.scale  # the learned Z at the end (ferl.approximators.rbm)
+    if on_evaluate is not None:
+        on_evaluate()
     evaluation = task(config.task).evaluate(agent.approximator, env, agent, records, diverged_at is not None)
     extra.update(evaluation.summary)
     trajectories = evaluation.trajectories
