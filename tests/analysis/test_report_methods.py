@@ -62,6 +62,7 @@ def synthetic(tmp_path_factory):
         ("scaled-ferl", {"hidden": 100}, True, 250),
         ("scaled-ferl", {"hidden": 100, "scale": "hidden_aware"}, False, 390),
         ("scaled-ferl", {"hidden": 100, "scale": "learnable"}, True, 200),
+        ("scaled-ferl", {"hidden": 100, "scale": "learnable", "scale_alpha": 10.0}, True, 200),
         ("eerl", {}, False, 1000),
         ("nnrl-silu", {}, True, 120),
     ]
@@ -87,6 +88,7 @@ def test_scale_rules_and_paper_settings_are_read_off_the_config(synthetic):
     by = {(r.method, r.config["hidden"], report_parts.scale_rule(r)) for r in synthetic}
     assert ("scaled-ferl", 100, "hidden_aware") in by and ("scaled-ferl", 20, "learnable") in by
     assert ("ferl", 20, "1") in by and ("nnrl-silu", 20, "none") in by
+    assert ("scaled-ferl", 100, "learnable, step 10") in by  # another step size than the default
     paper = {(r.method, r.config["hidden"], report_parts.scale_rule(r)) for r in synthetic
              if report_parts.is_paper_setting(r)}  # fmt: skip
     assert paper == {("ferl", 20, "1"), ("scaled-ferl", 20, "sqrt_inputs"), ("eerl", 20, "1"),
@@ -99,7 +101,9 @@ def test_scale_study_section_has_a_row_per_k_and_z_rule(synthetic, tmp_path):
     assert sec["skipped"] is None and (tmp_path / "scale_study.png").stat().st_size > 0
     (table,) = sec["tables"]
     rows = {(r[2], r[3], r[4]): r for r in table["rows"]}
-    assert len(rows) == len(table["rows"]) == 9  # the 7 cells above + the two new methods at K = 20
+    assert len(rows) == len(table["rows"]) == 10  # the 8 cells above + the two new methods at K = 20
+    at_100 = [r[3] for r in table["rows"] if r[2] == "100"]
+    assert at_100 == ["1", "sqrt_inputs", "hidden_aware", "learnable", "learnable, step 10"]  # their order
     row = rows[("100", "learnable", "scaled FERL")]
     headers = table["headers"]
     assert row[headers.index("runs")] == "2" and row[headers.index("success")] == "1/2 (50%)"

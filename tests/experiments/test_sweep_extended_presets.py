@@ -18,7 +18,7 @@ def _expand(name):
     return configs
 
 
-@pytest.mark.parametrize(("name", "n_runs"), [("gridworld-scale", 440), ("gridworld-extended", 720),
+@pytest.mark.parametrize(("name", "n_runs"), [("gridworld-scale", 680), ("gridworld-extended", 720),
                                               ("robot-extended", 80)])  # fmt: skip
 def test_new_presets_parse_with_the_run_counts_their_comments_state(name, n_runs):
     configs = _expand(name)
@@ -28,14 +28,14 @@ def test_new_presets_parse_with_the_run_counts_their_comments_state(name, n_runs
 
 def test_scale_preset_is_k_by_z_rule_at_two_schedules_twenty_runs_each():
     configs = _expand("gridworld-scale")
-    cells = Counter((c.method, c.hidden, c.scale, c.scale_alpha > 0, c.tau0, c.tauk) for c in configs)
+    cells = Counter((c.method, c.hidden, c.scale, c.scale_alpha, c.tau0, c.tauk) for c in configs)
     assert set(cells.values()) == {20}
     assert {(c.tau0, c.tauk) for c in configs} == {(0.5, 0.01), (1.0, 0.001)}
     ferl = {k for k in cells if k[0] == "ferl"}
-    assert {(k[1], k[2], k[3]) for k in ferl} == {(h, 1.0, False) for h in (20, 100, 200)}
+    assert {(k[1], k[2], k[3]) for k in ferl} == {(h, 1.0, 0.0) for h in (20, 100, 200)}
     scaled = {(k[1], k[2], k[3]) for k in cells if k[0] == "scaled-ferl"}
-    fixed = {(h, 28.0, False) for h in (20, 100, 200)} | {(100, 140.0, False), (200, 280.0, False)}
-    learned = {(h, 28.0, True) for h in (20, 100, 200)}
+    fixed = {(h, 28.0, 0.0) for h in (20, 100, 200)} | {(100, 140.0, 0.0), (200, 280.0, 0.0)}
+    learned = {(h, 28.0, step) for h in (20, 100, 200) for step in (0.01, 10.0, 100.0)}
     assert scaled == fixed | learned  # hidden_aware at K = 20 is sqrt_inputs: one run, not two
     assert all(c.alpha == 0.001 for c in configs if c.method == "ferl")
 

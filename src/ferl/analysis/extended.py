@@ -50,6 +50,7 @@ CLOSE_TO_ONE = 0.95
 BLOCK = 100
 RULE_ORDER = ("1", "sqrt_inputs", "hidden_aware", "learnable", "none")
 RULE_MARKERS = {"1": "s", "sqrt_inputs": "o", "hidden_aware": "^", "learnable": "D", "none": "x"}
+OTHER_MARKERS = ("P", "X", "*", "v", "<", ">")  # the other rules' (other step sizes of a learned Z, ...)
 
 
 # --- shared measures ----------------------------------------------------------------------------------------
@@ -140,7 +141,11 @@ def has_scale_study(runs):
 
 
 def _rule_key(rule):
-    return (RULE_ORDER.index(rule), "") if rule in RULE_ORDER else (len(RULE_ORDER), rule)
+    """The table's order of Z rules: RULE_ORDER, a learned Z's other step sizes after it by size, the rest."""
+    name, _, step = rule.partition(", step ")
+    if name in RULE_ORDER:
+        return (RULE_ORDER.index(name), float(step) if step else 0.0, "")
+    return (len(RULE_ORDER), 0.0, rule)
 
 
 def scale_cells(runs):
@@ -165,6 +170,8 @@ def plot_scale_study(cells, path):
     settings = sorted({(k[0], k[1]) for k in cells}, key=lambda s: (s[0], _setting_key(*s)))
     lines = sorted({(k[4], k[3]) for k in cells}, key=lambda x: (_rule_key(x[1]), method_key(x[0])))
     hiddens = sorted({k[2] for k in cells})
+    others = sorted({rule for _, rule in lines if rule not in RULE_MARKERS}, key=_rule_key)
+    markers = {**RULE_MARKERS, **{r: OTHER_MARKERS[i % len(OTHER_MARKERS)] for i, r in enumerate(others)}}
     with matplotlib.rc_context(STYLE):
         fig = Figure(figsize=(4.4 * len(settings), 7.4), layout="constrained")
         axes = fig.subplots(2, len(settings), sharex=True, squeeze=False)
@@ -179,7 +186,7 @@ def plot_scale_study(cells, path):
                 xs = [hiddens.index(h) for h in ks]
                 rates = [_success(m)[1] for m in members]
                 steps = [np.mean(_final(m, "final_mean_steps") or [math.nan]) for m in members]
-                style = {"color": method_color(method), "marker": RULE_MARKERS.get(rule, "v"), "lw": 1.4}
+                style = {"color": method_color(method), "marker": markers[rule], "lw": 1.4}
                 (line,) = top.plot(xs, rates, **style)
                 bottom.plot(xs, steps, **style)
                 handles.setdefault(_line_name(method, rule), line)
@@ -229,7 +236,7 @@ def scale_section(runs, figure_dir):
             "rows": rows,
         })  # fmt: skip
     text = [
-        "The scale study (ferl/presets/gridworld-scale.toml; the paper's section 4 leaves the choice of Z "
+        "The scale study (`ferl sweep gridworld-scale`; the paper's section 4 leaves the choice of Z "
         "for K other than 20 to future work). Z rules: 1 (plain FERL, Q = -F), sqrt_inputs (Z = sqrt(N_s), "
         "the paper's scaled FERL), hidden_aware (Z = sqrt(N_s) K / 20, equal to sqrt_inputs at K = 20), "
         "learnable (Z learned from sqrt(N_s); 'learned Z' is its value at the end, run.json final_scale).",

@@ -237,7 +237,7 @@ def differences_section(runs, sections=None):
     text = [
         "Every comparison above whose verdict is not 'matches'. Nothing was tuned toward the paper: the "
         "likely causes are tested by sensitivity sweeps instead (for plain FERL on the digit floor: "
-        "`ferl sweep src/ferl/presets/gridworld-sensitivity.toml`, which varies one at a time the step "
+        "`ferl sweep gridworld-sensitivity`, which varies one at a time the step "
         "size, the reading of the weight variance, the trace type, the hidden nodes and the horizon; "
         "results and reading in docs/sensitivity.md)."
     ]

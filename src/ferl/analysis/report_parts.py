@@ -20,6 +20,7 @@ import numpy as np
 from ferl import methods as methods_
 from ferl import tasks
 from ferl.analysis.curves import block_means
+from ferl.approximators.rbm import DEFAULT_SCALE_ALPHA
 
 DPI = 110
 STYLE = {"font.size": 11, "axes.titlesize": 12, "axes.labelsize": 11, "legend.fontsize": 9}
@@ -87,7 +88,8 @@ def _n_inputs(run):
 
 def scale_rule(run):
     """The Z rule of a run, as the scale study names it: 'none' (a network), '1', 'sqrt_inputs',
-    'hidden_aware' (sqrt(N_s) K / 20, K != 20), 'learnable' (from sqrt(N_s)), 'learnable from Z0' or Z."""
+    'hidden_aware' (sqrt(N_s) K / 20, K != 20), 'learnable' (from sqrt(N_s)), 'learnable from Z0' or Z; a
+    learned Z with another step size than the default adds it: 'learnable, step 10'."""
     config = run.config
     scale, step = config.get("scale"), float(config.get("scale_alpha") or 0.0)
     if scale is None:
@@ -95,7 +97,8 @@ def scale_rule(run):
     root = math.sqrt(_n_inputs(run))
     hidden = int(config.get("hidden", 20))
     if step > 0:
-        return "learnable" if math.isclose(scale, root) else f"learnable from {scale:g}"
+        rule = "learnable" if math.isclose(scale, root) else f"learnable from {scale:g}"
+        return rule if math.isclose(step, DEFAULT_SCALE_ALPHA) else f"{rule}, step {step:g}"
     if math.isclose(scale, 1.0):
         return "1"
     if math.isclose(scale, root):
