@@ -22,6 +22,7 @@ from ferl.experiments.backends import BackendUnavailable
 from ferl.experiments.config import RunConfig, resolve_config
 from ferl.experiments.sweep import (
     build_summary,
+    checkpoint_path,
     expand_spec,
     finished_runs,
     load_sweep_spec,
@@ -449,19 +450,37 @@ def test_sigterm_to_the_driver_stops_the_workers_and_keeps_finished_runs(tmp_pat
     assert 1 <= len(finished_runs(out)) < 2 * 2 * 4
 
 
-def test_ray_backend_gives_the_same_results(reference, tmp_path):
+def _interrupted_checkpoint(config, path, after):
+    """Leave the checkpoint of ``config`` at episode ``after`` in ``path``, as an interrupted run does."""
+    from ferl.experiments.train import train  # noqa: PLC0415
+
+    class Stop(Exception):
+        pass
+
+    def stop(records):
+        raise Stop
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with pytest.raises(Stop):
+        train(config, checkpoint=path, checkpoint_every=0.0, on_progress=stop, chunk=after)
+    assert path.is_file()
+
+
+def test_ray_backend_gives_the_same_results_and_resumes_from_checkpoints(reference, tmp_path):
     ray = pytest.importorskip("ray")
     ref_out, _ = reference
     configs = tiny_configs()[:2]  # 2 runs of 20 episodes
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        outcome = run_sweep(configs, tmp_path, backend="ray", progress=False)
-    finally:
-        ray.shutdown()
+    _interrupted_checkpoint(configs[0], checkpoint_path(tmp_path / "runs", configs[0]), after=10)
+    assert not ray.is_initialized()  # run_ray starts a local Ray of its own: its tasks see the checkpoints
+    outcome = run_sweep(configs, tmp_path, backend="ray", jobs=2, progress=False)
+    assert not ray.is_initialized()
     assert (outcome.done, outcome.failed) == (2, 0)
     ref = run_files(ref_out)
     got = run_files(tmp_path)
     assert sorted(got) == sorted(run_name(c) for c in configs)
+    assert got[run_name(configs[0])][0].pop("resumed_at_episode") == 10
+    assert "resumed_at_episode" not in got[run_name(configs[1])][0]
+    assert not list((tmp_path / "runs").glob(".*npz"))  # the checkpoint went with its finished run
     for name, (summary, episodes, params) in got.items():
         assert json.dumps(summary, sort_keys=True) == json.dumps(ref[name][0], sort_keys=True)
         for col in episodes:
@@ -475,15 +494,16 @@ class FakeRay:
     first one submitted, and cancellations are recorded."""
 
     def __init__(self):
-        self.submitted, self.cancelled, self.shut_down = [], [], False
+        self.submitted, self.checkpoints, self.cancelled, self.shut_down = [], [], [], False
 
     def is_initialized(self):
         return True  # a cluster the caller connected to: run_ray must not shut it down
 
     def remote(self, **options):
         def wrap(fn):
-            def submit(config):
+            def submit(config, checkpoint=None):
                 self.submitted.append(config)
+                self.checkpoints.append(checkpoint)
                 return len(self.submitted)  # refs 1, 2, ...
 
             return types.SimpleNamespace(remote=submit)
@@ -508,8 +528,11 @@ def test_interrupted_ray_sweep_cancels_the_runs_in_flight(monkeypatch):
 
     fake = FakeRay()
     monkeypatch.setattr(backends, "import_ray", lambda: fake)
-    runs = backends.run_ray(tiny_configs(), jobs=3, address="auto")
+    configs = tiny_configs()
+    paths = [Path(f"/driver-only/{i}.npz") for i in range(len(configs))]
+    runs = backends.run_ray(configs, jobs=3, address="auto", checkpoints=paths)
     assert next(runs) == (0, {"ref": 1})  # three went out, the first is done: two left in flight
+    assert fake.checkpoints == [None] * 3  # a cluster's tasks may not see the driver's paths
     with pytest.raises(KeyboardInterrupt):
         runs.throw(KeyboardInterrupt)  # Ctrl-C (or SIGTERM, via the CLI) while waiting for the next one
     assert sorted(fake.cancelled) == [(2, True), (3, True)]

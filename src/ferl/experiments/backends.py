@@ -91,7 +91,9 @@ def import_ray():
     return ray
 
 
-def run_ray(configs: list[RunConfig], jobs: int | None, address: str | None) -> Iterator[tuple[int, dict]]:
+def run_ray(
+    configs: list[RunConfig], jobs: int | None, address: str | None, checkpoints=None
+) -> Iterator[tuple[int, dict]]:
     """:func:`execute_run` as Ray tasks, on the cluster at ``address`` or on a local Ray instance.
 
     When Ray is already initialised in this process it is used as it is. Otherwise ``ray.init(address)``
@@ -99,6 +101,11 @@ def run_ray(configs: list[RunConfig], jobs: int | None, address: str | None) -> 
     with no address, starts a local Ray with ``jobs`` CPUs (all cores if None), shut down at the end.
     ``jobs`` also caps how many runs are in flight at once on a cluster. When the sweep is interrupted the
     runs in flight are cancelled.
+
+    ``checkpoints`` (a path per config, as for :func:`run_local`) are used only on the local Ray instance
+    this function starts itself: its tasks run on this machine and see these paths, so an interrupted
+    sweep resumes its runs from them. On a cluster, or a Ray the caller started, the paths may not exist
+    where the tasks run; there the runs go without checkpoints.
     """
     ray = import_ray()
     started = False
@@ -109,6 +116,8 @@ def run_ray(configs: list[RunConfig], jobs: int | None, address: str | None) -> 
         except Exception as exc:
             raise BackendUnavailable(f"cannot start or reach Ray ({address or 'local'}): {exc}") from None
         started = True
+    if not (started and not address):
+        checkpoints = None
     in_flight = {}  # object ref -> index of its config
     try:
         # A task whose worker or node died is run again once (as the local pool does); a run that raises is
@@ -119,7 +128,7 @@ def run_ray(configs: list[RunConfig], jobs: int | None, address: str | None) -> 
         while queue or in_flight:
             while queue and len(in_flight) < cap:
                 i, config = queue.pop()
-                in_flight[task.remote(config)] = i
+                in_flight[task.remote(config, checkpoints[i] if checkpoints else None)] = i
             done, _ = ray.wait(list(in_flight), num_returns=1)
             for ref in done:
                 i = in_flight.pop(ref)

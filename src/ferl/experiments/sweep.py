@@ -360,10 +360,11 @@ def run_sweep(
     done = diverged = 0
     failures: list[RunFailure] = []
 
+    checkpoints = [checkpoint_path(runs_dir, c) for c in todo]
     if backend == "ray":
-        stream = run_ray(todo, jobs, address)
+        stream = run_ray(todo, jobs, address, checkpoints)
     else:
-        stream = run_local(todo, jobs or default_jobs(), [checkpoint_path(runs_dir, c) for c in todo])
+        stream = run_local(todo, jobs or default_jobs(), checkpoints)
     display = _progress(console, len(todo)) if progress and todo else None
     try:
         if display is not None:
