@@ -22,6 +22,7 @@ import math
 from pathlib import Path
 
 import matplotlib
+import matplotlib.ticker
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -165,42 +166,55 @@ def _line_name(method, rule):
     )
 
 
+def _mean_final_steps(members):
+    return float(np.mean(_final(members, "final_mean_steps") or [math.nan]))
+
+
 def plot_scale_study(cells, path):
-    """Success rate and mean final steps against K, a line per (method, Z rule), a column per setting."""
+    """Against K, a line per (method, Z rule) and a column per setting: the success rate, the episodes to
+    average reward :data:`CLOSE_TO_ONE` (tasks whose reward reaches 1: what tells the Z rules apart when
+    they all succeed) and the mean final steps (log axis: an unscaled RBM's are in the hundreds)."""
     settings = sorted({(k[0], k[1]) for k in cells}, key=lambda s: (s[0], _setting_key(*s)))
     lines = sorted({(k[4], k[3]) for k in cells}, key=lambda x: (_rule_key(x[1]), method_key(x[0])))
     hiddens = sorted({k[2] for k in cells})
     others = sorted({rule for _, rule in lines if rule not in RULE_MARKERS}, key=_rule_key)
     markers = {**RULE_MARKERS, **{r: OTHER_MARKERS[i % len(OTHER_MARKERS)] for i, r in enumerate(others)}}
+    by_reward = any(tasks.task(task).reward_reaches_one for task, _ in settings)
+    measures = [("success rate", lambda m: _success(m)[1])]
+    if by_reward:
+        measures.append((f"episodes to average reward {CLOSE_TO_ONE}", episodes_to_reward))
+    measures.append(("final steps (mean over runs)", _mean_final_steps))
     with matplotlib.rc_context(STYLE):
-        fig = Figure(figsize=(4.4 * len(settings), 7.4), layout="constrained")
-        axes = fig.subplots(2, len(settings), sharex=True, squeeze=False)
+        fig = Figure(figsize=(max(4.4 * len(settings), 9.0), 3.3 * len(measures) + 1.0), layout="constrained")
+        axes = fig.subplots(len(measures), len(settings), sharex=True, squeeze=False)
         handles = {}
         for col, (task, value) in enumerate(settings):
-            top, bottom = axes[0, col], axes[1, col]
             for method, rule in lines:
                 ks = [h for h in hiddens if (task, value, h, rule, method) in cells]
                 if not ks:
                     continue
                 members = [cells[(task, value, h, rule, method)] for h in ks]
                 xs = [hiddens.index(h) for h in ks]
-                rates = [_success(m)[1] for m in members]
-                steps = [np.mean(_final(m, "final_mean_steps") or [math.nan]) for m in members]
                 style = {"color": method_color(method), "marker": markers[rule], "lw": 1.4}
-                (line,) = top.plot(xs, rates, **style)
-                bottom.plot(xs, steps, **style)
+                for row, (_, measure) in enumerate(measures):
+                    if measure is episodes_to_reward and not tasks.task(task).reward_reaches_one:
+                        continue
+                    (line,) = axes[row, col].plot(xs, [measure(m) for m in members], **style)
                 handles.setdefault(_line_name(method, rule), line)
-            top.set_title(f"{_title(task)}: {setting_label(task, value)}")
-            top.set_ylim(-0.05, 1.05)
-            top.grid(alpha=0.3)
-            bottom.grid(alpha=0.3)
-            bottom.set_xticks(range(len(hiddens)), [str(h) for h in hiddens])
-            bottom.set_xlabel("hidden nodes K")
-        axes[0, 0].set_ylabel("success rate")
-        axes[1, 0].set_ylabel("final steps (mean over runs)")
+            axes[0, col].set_title(f"{_title(task)}: {setting_label(task, value)}")
+            axes[0, col].set_ylim(-0.05, 1.05)
+            axes[-1, col].set_yscale("log")
+            axes[-1, col].yaxis.set_major_formatter(matplotlib.ticker.LogFormatter())  # 10, 14: no 1.4x10^1
+            axes[-1, col].yaxis.set_minor_formatter(matplotlib.ticker.LogFormatter(labelOnlyBase=False))
+            axes[-1, col].set_xticks(range(len(hiddens)), [str(h) for h in hiddens])
+            axes[-1, col].set_xlabel("hidden nodes K")
+            for ax in axes[:, col]:
+                ax.grid(alpha=0.3)
+        for row, (name, _) in enumerate(measures):
+            axes[row, 0].set_ylabel(name)
         fig.legend(list(handles.values()), list(handles), loc="outside lower center",
-                   ncol=min(len(handles), 4), frameon=False)  # fmt: skip
-        fig.suptitle("Scale study: success and final steps against K, per Z rule")
+                   ncol=min(len(handles), 3), frameon=False)  # fmt: skip
+        fig.suptitle("Scale study against K, per Z rule (episodes to reward: not drawn where not reached)")
         save_figure(fig, path, DPI)
     return path
 
