@@ -202,3 +202,15 @@ def test_the_robot_study_is_no_scale_study():
     ]
     assert len({r.config["scale"] for r in runs if r.method == "scaled-ferl"}) == 4
     assert not extended.has_scale_study(runs)
+
+
+def test_final_figures_leave_out_diverged_runs():
+    from types import SimpleNamespace
+
+    runs = [
+        SimpleNamespace(summary={"final_mean_steps": 100.0, "diverged": False}),
+        SimpleNamespace(summary={"final_mean_steps": 36.0, "diverged": True}),  # its one episode before NaN
+        SimpleNamespace(summary={"final_mean_steps": 120.0}),  # older runs without the key: not diverged
+    ]
+    assert extended._final(runs, "final_mean_steps") == [100.0, 120.0]
+    assert extended._diverged(runs) == "1"

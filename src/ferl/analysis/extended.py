@@ -118,7 +118,10 @@ def _episodes_cell(value):
 
 
 def _final(members, key):
-    return [float(r.summary[key]) for r in members if r.summary.get(key) is not None]
+    """``key`` of each run's summary, of the runs that did not diverge (a diverged run's last-100-episode
+    figures are those of the few episodes before it stopped; the diverged column counts them)."""
+    kept = [r for r in members if not r.summary.get("diverged")]
+    return [float(r.summary[key]) for r in kept if r.summary.get(key) is not None]
 
 
 def _diverged(members):
@@ -256,7 +259,8 @@ def scale_section(runs, figure_dir):
         "learnable (Z learned from sqrt(N_s); 'learned Z' is its value at the end, run.json final_scale).",
         f"Success: run.json `success`. Episodes to reward {CLOSE_TO_ONE}: the first {BLOCK}-episode block "
         "at which the block-average reward, averaged over the cell's runs, reaches it. Final steps and "
-        "reward: the last 100 episodes of each run, mean ± std over runs (range in brackets).",
+        "reward: the last 100 episodes of each run, mean ± std over the runs that did not diverge (range in "
+        "brackets).",
         f"Episodes per run: {lengths(runs)}. Runs that differ in other settings (alpha, traces, ...) but "
         "share the task setting, K, Z rule and method are pooled in one row.",
     ]
@@ -376,8 +380,8 @@ def extended_section(runs, figure_dir, task):
         "paper's methods present, each at its own settings (K = 20 and the method's own Z; other runs are in "
         "the scale study). The paper reports numbers for its own three methods only, so there is no verdict "
         "here.",
-        "Run-to-run spread: mean ± std over runs with the range in brackets, of each run's last-100-episode "
-        "mean; success: run.json `success`"
+        "Run-to-run spread: mean ± std over the runs that did not diverge, with the range in brackets, of "
+        "each run's last-100-episode mean; success: run.json `success`"
         + (f"; episodes to reward {CLOSE_TO_ONE} as in the scale study." if by_reward else "."),
         f"Episodes per run: {lengths(members)}.",
     ]
