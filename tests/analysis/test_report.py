@@ -349,3 +349,22 @@ def test_report_has_a_compute_table_and_optional_notes(sweep, tmp_path):
     with pytest.raises(ValueError, match="notes file"):
         write_report(out, notes=tmp_path / "missing.md")
     write_report(out)  # the module's other tests read the report without notes
+
+
+def test_figure7_table_leaves_diverged_runs_out_of_the_steps_and_counts_them_as_failed(tmp_path):
+    for seed in range(3):
+        write_robot_run(tmp_path / "runs" / f"robot-scaled-ferl-{seed}", "scaled-ferl", 1, seed)
+        write_robot_run(tmp_path / "runs" / f"robot-nnrl-{seed}", "nnrl", 1, seed)
+    broken = tmp_path / "runs" / "robot-nnrl-0"  # stopped after its first episode, 36 steps
+    summary = results.read_run(broken)
+    summary.update(diverged=True, diverged_episode=1, final_mean_steps=36.0, failed_pairs=["diverged"])
+    results.write_json(broken / results.RUN_FILE, summary)
+    runs, _ = load_runs(tmp_path)
+    table = rf.figure7_section(runs, None)["tables"][0]
+    row = next(r for r in table["rows"] if r[1] == "NNRL")
+    headers = table["headers"]
+    kept = [rf.final_steps(r) for r in runs if r.method == "nnrl" and not r.summary["diverged"]]
+    assert row[headers.index("runs")] == "3" and row[headers.index("diverged")] == "1"
+    assert row[headers.index("mean steps")] == f"{np.mean(kept):.1f}"  # the two that learned
+    failed, total = row[headers.index("failed")].split("/")
+    assert total == "3" and int(failed) >= 1  # the diverged run is one of the failed

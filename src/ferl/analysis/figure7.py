@@ -210,8 +210,12 @@ def figure7_section(runs, figure_dir, block=100):
     robot = robot_runs(runs)
     if not robot:
         return section(title, skipped="no robot runs: Figure 7 not drawn")
-    groups = group(robot, lambda r: (r.method, n_goals(r)))
-    groups = {k: [r for r in v if r.n_episodes] for k, v in groups.items()}  # none: diverged at once
+    everything = group(robot, lambda r: (r.method, n_goals(r)))
+    # A diverged run stopped at its first NaN: its few episodes are no final steps, and it failed.
+    diverged = {k: sum(bool(r.summary.get("diverged")) for r in v) for k, v in everything.items()}
+    groups = {
+        k: [r for r in v if r.n_episodes and not r.summary.get("diverged")] for k, v in everything.items()
+    }
     groups = {k: v for k, v in groups.items() if v}
     if not groups:
         return section(title, skipped="no robot run has any episode: Figure 7 not drawn")
@@ -221,40 +225,45 @@ def figure7_section(runs, figure_dir, block=100):
     for m, g in sorted(groups, key=lambda k: (k[1], method_key(k[0]))):
         vals = np.array(finals[(m, g)])
         limit = failure_threshold(finals.get(("scaled-ferl", g), []))
-        failed = sum(run_failed(r, v, limit) for r, v in zip(groups[(m, g)], vals, strict=True))
+        failed = diverged[(m, g)] + sum(
+            run_failed(r, v, limit) for r, v in zip(groups[(m, g)], vals, strict=True)
+        )
+        total = len(everything[(m, g)])
         info_rows.append(
             [
                 str(g),
                 label(m),
-                str(vals.size),
+                str(total),
                 f"{vals.mean():.1f}",
                 f"{vals.std():.1f}",
                 f"{limit:.0f}",
-                f"{failed}/{vals.size}",
+                f"{failed}/{total}",
+                str(diverged[(m, g)]),
             ]
         )
         paper = pv.ROBOT_FAILED_RUNS.value.get((m, g))
         if paper is not None:
             n_paper = pv.ROBOT_RUNS.value
             rate = paper / n_paper
-            v = pv.verdict(rate, failed / vals.size, pv.rate_tolerance(rate, vals.size))
+            v = pv.verdict(rate, failed / total, pv.rate_tolerance(rate, total))
             fail_rows.append(
                 comparison(
                     f"{_goals_label(g)}, {label(m)}: failed runs",
                     f"{paper}/{n_paper}",
-                    f"{failed}/{vals.size}",
+                    f"{failed}/{total}",
                     v,
                     "3.2",
                 )
             )
     info = {
         "caption": f"Final {FINAL_EPISODES} episodes per run: mean and std over runs",
-        "headers": ["goals", "method", "runs", "mean steps", "std", "fail above", "failed"],
+        "headers": ["goals", "method", "runs", "mean steps", "std", "fail above", "failed", "diverged"],
         "rows": info_rows,
     }
     text = [
         "Left panels: mean over runs of the steps to goal in blocks of 100 episodes (log scale; band: "
-        "interquartile range across runs). Right: mean ± std over runs of each run's final-100-episode mean.",
+        "interquartile range across runs). Right: mean ± std over runs of each run's final-100-episode mean. "
+        "Runs that diverged (stopped at a NaN or infinite Q) are left out of both and counted as failed.",
         "Welch t-tests (unequal variances) on the per-run final-100 means, scaled FERL against each method.",
         "A run failed when, in its final 10% of learning episodes (at least 100), more than half of the "
         "episodes of some (starting area, goal) pair ran out of time (run.json `failed_pairs`); runs without "
