@@ -173,20 +173,28 @@ def _mean_final_steps(members):
     return float(np.mean(_final(members, "final_mean_steps") or [math.nan]))
 
 
-def plot_scale_study(cells, path):
+def _episodes_to_reward_per_cell(cells):
+    """:func:`episodes_to_reward` of each scale-study cell (NaN where the task's reward does not reach 1):
+    read once for the table and the figure (it reads every run's episodes)."""
+    by_reward = {task: tasks.task(task).reward_reaches_one for task, *_ in cells}
+    return {k: episodes_to_reward(v) if by_reward[k[0]] else math.nan for k, v in cells.items()}
+
+
+def plot_scale_study(cells, reach, path):
     """Against K, a line per (method, Z rule) and a column per setting: the success rate, the episodes to
-    average reward :data:`CLOSE_TO_ONE` (tasks whose reward reaches 1: what tells the Z rules apart when
-    they all succeed) and the mean final steps (log axis: an unscaled RBM's are in the hundreds)."""
+    average reward :data:`CLOSE_TO_ONE` (``reach``, per cell; drawn for tasks whose reward reaches 1: what
+    tells the Z rules apart when they all succeed) and the mean final steps (log axis: an unscaled RBM's
+    are in the hundreds)."""
     settings = sorted({(k[0], k[1]) for k in cells}, key=lambda s: (s[0], _setting_key(*s)))
     lines = sorted({(k[4], k[3]) for k in cells}, key=lambda x: (_rule_key(x[1]), method_key(x[0])))
     hiddens = sorted({k[2] for k in cells})
     others = sorted({rule for _, rule in lines if rule not in RULE_MARKERS}, key=_rule_key)
     markers = {**RULE_MARKERS, **{r: OTHER_MARKERS[i % len(OTHER_MARKERS)] for i, r in enumerate(others)}}
     by_reward = any(tasks.task(task).reward_reaches_one for task, _ in settings)
-    measures = [("success rate", lambda m: _success(m)[1])]
+    measures = [("success rate", lambda k: _success(cells[k])[1])]
     if by_reward:
-        measures.append((f"episodes to average reward {CLOSE_TO_ONE}", episodes_to_reward))
-    measures.append(("final steps (mean over runs)", _mean_final_steps))
+        measures.append((f"episodes to average reward {CLOSE_TO_ONE}", reach.get))
+    measures.append(("final steps (mean over runs)", lambda k: _mean_final_steps(cells[k])))
     with matplotlib.rc_context(STYLE):
         fig = Figure(figsize=(max(4.4 * len(settings), 9.0), 3.3 * len(measures) + 1.0), layout="constrained")
         axes = fig.subplots(len(measures), len(settings), sharex=True, squeeze=False)
@@ -196,13 +204,11 @@ def plot_scale_study(cells, path):
                 ks = [h for h in hiddens if (task, value, h, rule, method) in cells]
                 if not ks:
                     continue
-                members = [cells[(task, value, h, rule, method)] for h in ks]
+                keys = [(task, value, h, rule, method) for h in ks]
                 xs = [hiddens.index(h) for h in ks]
                 style = {"color": method_color(method), "marker": markers[rule], "lw": 1.4}
-                for row, (_, measure) in enumerate(measures):
-                    if measure is episodes_to_reward and not tasks.task(task).reward_reaches_one:
-                        continue
-                    (line,) = axes[row, col].plot(xs, [measure(m) for m in members], **style)
+                for row, (_, measure) in enumerate(measures):  # NaN (a task without it): not drawn
+                    (line,) = axes[row, col].plot(xs, [measure(k) for k in keys], **style)
                 handles.setdefault(_line_name(method, rule), line)
             axes[0, col].set_title(f"{_title(task)}: {setting_label(task, value)}")
             axes[0, col].set_ylim(-0.05, 1.05)
@@ -227,19 +233,21 @@ def scale_section(runs, figure_dir):
     if not has_scale_study(runs):
         return section(title, skipped="no runs at other K or Z than their method's own")
     cells = scale_cells(runs)
-    figure = plot_scale_study(cells, Path(figure_dir) / "scale_study.png") if figure_dir else None
+    reach = _episodes_to_reward_per_cell(cells)
+    figure = plot_scale_study(cells, reach, Path(figure_dir) / "scale_study.png") if figure_dir else None
     tables = []
     for task in sorted({k[0] for k in cells}):
         rows = []
-        for (t, value, hidden, rule, method), members in cells.items():
+        by_reward = tasks.task(task).reward_reaches_one
+        for key, members in cells.items():
+            t, value, hidden, rule, method = key
             if t != task:
                 continue
-            by_reward = tasks.task(task).reward_reaches_one
             learned = _final(members, "final_scale")
             rows.append([
                 *_setting_cells(value), str(hidden), rule, label(method), str(len(members)),
                 _success(members)[0],
-                _episodes_cell(episodes_to_reward(members)) if by_reward else "—",
+                _episodes_cell(reach[key]) if by_reward else "—",
                 _spread(_final(members, "final_mean_steps")),
                 _spread(_final(members, "final_mean_reward"), 3),
                 _spread(learned, 2) if learned else "—",

@@ -106,7 +106,7 @@ def overview_section(runs, problems):
     rows = []
     for (task, method), n in sorted(counts.items(), key=lambda kv: (kv[0][0], method_key(kv[0][1]))):
         members = [r for r in runs if (r.task, r.method) == (task, method)]
-        settings = {tasks.task(task).setting(r.config) for r in members}
+        settings = {extended.setting(r) for r in members}
         eps = sorted({r.n_episodes for r in members})
         rows.append(
             [

@@ -116,7 +116,7 @@ def run_ray(
         except Exception as exc:
             raise BackendUnavailable(f"cannot start or reach Ray ({address or 'local'}): {exc}") from None
         started = True
-    if not (started and not address):
+    if address or not started:  # tasks elsewhere may not see this machine's paths
         checkpoints = None
     in_flight = {}  # object ref -> index of its config
     try:
