@@ -7,6 +7,7 @@ import json
 import math
 import re
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -133,8 +134,31 @@ def test_success_table_equals_run_json(sweep):
         for i, method in enumerate(pv.METHODS):
             k, n = direct[(method, (tau0, tauk))]
             assert cells[2 + i] == f"{k}/{n} ({100 * k / n:.0f}%)"
-    mean_ferl = np.mean([direct[("ferl", s)][0] / direct[("ferl", s)][1] for s in GRID_SCHEDULES])
-    assert f"| FERL average success over 2 of 9 schedules | 30% | {100 * mean_ferl:.0f}% |" in md
+    # the paper's FERL average is over its 9 schedules: not compared with the average over 2
+    assert "FERL average success over" not in md.replace("scaled FERL average success over", "")
+    mean_scaled = np.mean(
+        [direct[("scaled-ferl", s)][0] / direct[("scaled-ferl", s)][1] for s in GRID_SCHEDULES]
+    )
+    assert f"| scaled FERL average success over 2 of 9 schedules | 100% | {100 * mean_scaled:.0f}% |" in md
+
+
+def _success_run(method, schedule, success):
+    config = {"task": "gridworld", "method": method, "tau0": schedule[0], "tauk": schedule[1], "hidden": 20,
+              "scale": 1.0, "seed": 0}  # fmt: skip
+    return Run(Path(f"{method}-{schedule}-{success}"), {"config": config, "success": success})
+
+
+def test_ferl_average_compared_with_the_paper_over_all_nine_schedules():
+    # 3 of 9 schedules succeed in 1 of 2 runs: average 1/6, against the paper's 30% (two binomial SEs over
+    # 18 runs: 22%, so it matches); the best, 50% at (0.5, 0.01), is at another schedule than the paper's
+    runs = [_success_run("ferl", s, i == 0 and s in pv.SCHEDULES[:3]) for s in pv.SCHEDULES for i in range(2)]
+    rows = {row[0]: row for row in figure4.success_section(runs)["tables"][1]["rows"]}
+    assert rows["FERL average success over 9 of 9 schedules"][1:4] == ["30%", "17%", pv.MATCHES]
+    assert rows["FERL best success (at τ0/τk)"][3].endswith("(best at another schedule)")
+    fewer = [r for r in runs if r.schedule != pv.SCHEDULES[-1]]
+    rows = {row[0] for row in figure4.success_section(fewer)["tables"][1]["rows"]}
+    assert "FERL best success (at τ0/τk)" in rows
+    assert not any(name.startswith("FERL average") for name in rows)
 
 
 #: Figure 5's action types, written from the paper's text and Figure 2 (layout 1 4 7 / 2 5 8 / 3 6 9, a wall

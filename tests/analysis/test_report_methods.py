@@ -114,6 +114,22 @@ def test_scale_study_section_has_a_row_per_k_and_z_rule(synthetic, tmp_path):
     assert rows[("20", "1", "FERL")][headers.index("learned Z")] == "—"
 
 
+def test_scale_figure_starts_the_hidden_aware_line_at_sqrt_inputs_k20(synthetic, tmp_path, monkeypatch):
+    # hidden_aware equals sqrt_inputs at K = 20 (the sweep deduplicates those runs), so its line starts there
+    cells = extended.scale_cells(synthetic)
+    setting = ("gridworld", (0.5, 0.01))
+    assert (*setting, 20, "hidden_aware", "scaled-ferl") not in cells
+    assert extended._plotted_cell(cells, *setting, 20, "hidden_aware", "scaled-ferl") == (
+        *setting, 20, "sqrt_inputs", "scaled-ferl")  # fmt: skip
+    assert extended._plotted_cell(cells, *setting, 20, "learnable, step 10", "scaled-ferl") is None
+    drawn = []
+    original = extended._success
+    monkeypatch.setattr(extended, "_success", lambda members: drawn.append(members) or original(members))
+    extended.plot_scale_study(cells, extended._episodes_to_reward_per_cell(cells), tmp_path / "s.png")
+    sqrt_20 = cells[(*setting, 20, "sqrt_inputs", "scaled-ferl")]
+    assert sum(m is sqrt_20 for m in drawn) == 2  # its own line's point and the hidden-aware line's
+
+
 def test_paper_figures_use_only_each_methods_own_settings(synthetic, monkeypatch):
     given = {}
     for module in (figure5, figure6):  # they load the learned weights, which synthetic runs do not have

@@ -45,6 +45,7 @@ from ferl.analysis.report_parts import (
     scale_rule,
     section,
 )
+from ferl.approximators.rbm import HIDDEN_AWARE_REFERENCE_K
 
 #: "Episodes to average reward 0.95": the first 100-episode block whose mean over the runs is at least this.
 CLOSE_TO_ONE = 0.95
@@ -180,6 +181,15 @@ def _episodes_to_reward_per_cell(cells):
     return {k: episodes_to_reward(v) if by_reward[k[0]] else math.nan for k, v in cells.items()}
 
 
+def _plotted_cell(cells, task, value, hidden, rule, method):
+    """The cell a line of the scale figure shows at ``hidden``, or None: the hidden-aware rule's point at
+    the paper's K is the sqrt_inputs cell (the same Z there; the sweep deduplicates those runs)."""
+    key = (task, value, hidden, rule, method)
+    if key not in cells and rule == "hidden_aware" and hidden == HIDDEN_AWARE_REFERENCE_K:
+        key = (task, value, hidden, "sqrt_inputs", method)
+    return key if key in cells else None
+
+
 def plot_scale_study(cells, reach, path):
     """Against K, a line per (method, Z rule) and a column per setting: the success rate, the episodes to
     average reward :data:`CLOSE_TO_ONE` (``reach``, per cell; drawn for tasks whose reward reaches 1: what
@@ -201,11 +211,12 @@ def plot_scale_study(cells, reach, path):
         handles = {}
         for col, (task, value) in enumerate(settings):
             for method, rule in lines:
-                ks = [h for h in hiddens if (task, value, h, rule, method) in cells]
-                if not ks:
+                at = {h: _plotted_cell(cells, task, value, h, rule, method) for h in hiddens}
+                at = {h: key for h, key in at.items() if key is not None}
+                if not any(key[3] == rule for key in at.values()):
                     continue
-                keys = [(task, value, h, rule, method) for h in ks]
-                xs = [hiddens.index(h) for h in ks]
+                keys = list(at.values())
+                xs = [hiddens.index(h) for h in at]
                 style = {"color": method_color(method), "marker": markers[rule], "lw": 1.4}
                 for row, (_, measure) in enumerate(measures):  # NaN (a task without it): not drawn
                     (line,) = axes[row, col].plot(xs, [measure(k) for k in keys], **style)

@@ -133,6 +133,8 @@ def success_section(runs):
                 "3.1",
             )
         )
+        if m != "scaled-ferl" and set(pv.SCHEDULES) - set(per):
+            continue  # the paper gives this method's average over all 9 schedules only: not comparable
         v = pv.verdict(p_mean, mean, pv.rate_tolerance(p_mean, n_runs))
         comp.append(
             comparison(
@@ -147,7 +149,8 @@ def success_section(runs):
         "Successful learning (section 3.1): at the end of learning the greedy action argmax_a Q(s, a) is "
         "the optimal action for all 20 images of all 8 non-goal states (run.json `success`; a run that "
         "diverged counts as unsuccessful). The average is the mean of the per-schedule rates over the "
-        "schedules present.",
+        "schedules present; for FERL and NNRL, whose average the paper gives over its 9 schedules only, it "
+        "is compared when all 9 are present.",
         "A rate matches when it is within two binomial standard errors of the paper's (at least one run).",
     ]
     return section(title, text, tables=[info, comparison_table("Success rates against the paper", comp)])
