@@ -733,15 +733,34 @@ def sweep(
     address: AddressOpt = None,
     progress: ProgressOpt = True,
     yes: YesOpt = False,
+    runs: Annotated[
+        int | None,
+        typer.Option(min=1, help="Runs (seeds 0..N-1) per setting.", show_default="the file's"),
+    ] = None,
+    methods: Annotated[
+        str | None,
+        typer.Option(help="Comma list of the methods to run.", show_default="the file's"),
+    ] = None,
+    only: Annotated[
+        list[str] | None,
+        typer.Option(
+            metavar="KEY=V[,V]",
+            help="Only the runs whose recorded KEY (hidden, tau0, scale, n_goals, ...) is one of these "
+            "values (repeat for more keys). With --runs and --methods: a part of a sweep first, into the "
+            "same directory; the whole sweep later skips the runs it finished.",
+            show_default="every run",
+        ),
+    ] = None,
 ):
     """Run every combination of a sweep file; finished runs are skipped, so rerun to resume."""
-    from ferl.experiments.sweep import expand_spec, read_sweep_spec
+    from ferl.experiments.sweep import expand_spec, parse_only, read_sweep_spec, select_runs
 
+    method_list = _parse_methods(methods)
     try:
         config = _sweep_file(config)
-        spec = read_sweep_spec(config)
+        spec = read_sweep_spec(config).with_overrides(runs=runs, methods=method_list)
         _confirm_size(spec, yes)
-        configs = expand_spec(spec)
+        configs = select_runs(expand_spec(spec), parse_only(only or []), str(config))
     except ValueError as exc:
         fail(exc)
     outcome = _execute_sweep(configs, out or Path("results") / config.stem, jobs, backend, address, progress)

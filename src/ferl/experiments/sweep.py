@@ -49,11 +49,13 @@ from ferl.experiments.sweep_spec import (
     SweepSpec,
     expand_spec,
     load_sweep_spec,
+    parse_only,
     preset_names,
     preset_path,
     read_sweep_spec,
     run_id,
     run_name,
+    select_runs,
 )
 
 __all__ = [
@@ -65,12 +67,14 @@ __all__ = [
     "expand_spec",
     "finished_runs",
     "load_sweep_spec",
+    "parse_only",
     "preset_names",
     "preset_path",
     "read_sweep_spec",
     "run_id",
     "run_name",
     "run_sweep",
+    "select_runs",
     "write_summary",
 ]
 

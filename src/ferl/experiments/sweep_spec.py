@@ -48,7 +48,9 @@ before a single run starts: the whole grid is expanded and every point goes thro
 
 Every run has an id, :func:`run_id`: the first 12 hex digits of the sha256 of the sorted JSON of its
 resolved configuration, so the same configuration always maps to the same run directory
-(``<out>/runs/<task>-<method>-<run_id>``) and any changed value to a different one.
+(``<out>/runs/<task>-<method>-<run_id>``) and any changed value to a different one. A part of a sweep
+(``ferl sweep --runs/--methods/--only``: :meth:`SweepSpec.with_overrides`, :func:`select_runs`) therefore has
+the whole sweep's ids, and the whole sweep, run later into the same directory, skips the runs it finished.
 """
 
 from __future__ import annotations
@@ -64,7 +66,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-from ferl.experiments.config import METHODS, TASKS, RunConfig, resolve_config
+from ferl.experiments.config import METHODS, TASKS, RunConfig, env_defaults, resolve_config
 
 TOP_LEVEL_KEYS = ("task", "methods", "runs", "seeds", "episodes", "description", "grid", "env", "variant")
 #: Keys of ``[grid]``, in the order they are expanded (the order in the file does not matter).
@@ -352,6 +354,70 @@ def expand_spec(spec: SweepSpec, *, check_envs=True) -> list[RunConfig]:
 def load_sweep_spec(path) -> list[RunConfig]:
     """Read a sweep TOML file and return every run it describes, all validated."""
     return expand_spec(read_sweep_spec(path))
+
+
+def parse_only(items) -> dict[str, tuple]:
+    """``{key: values}`` from ``KEY=V1,V2`` strings (``ferl sweep --only``): each value as TOML reads it
+    (``100`` an integer, ``0.5`` a float, ``true`` a bool), else as a string (``float32``)."""
+    only = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        values = [v.strip() for v in text.split(",") if v.strip()]
+        if not sep or not key or not values:
+            raise ValueError(f"--only {item!r}: expected KEY=VALUE[,VALUE...], e.g. hidden=100,200")
+        parsed = []
+        for v in values:
+            try:
+                parsed.append(tomllib.loads(f"v = {v}")["v"])
+            except tomllib.TOMLDecodeError:
+                parsed.append(v)
+        only[key] = (*only.get(key, ()), *parsed)
+    return only
+
+
+def _same_value(recorded, wanted):
+    """Whether a recorded config value is ``wanted``: numbers by value (100 == 100.0), the rest exactly."""
+    numbers = (int, float)
+    if isinstance(recorded, numbers) and isinstance(wanted, numbers):
+        return not isinstance(recorded, bool) and not isinstance(wanted, bool) and recorded == wanted
+    return recorded == wanted
+
+
+def _value_order(v):
+    return (0, v, "") if isinstance(v, int | float) and not isinstance(v, bool) else (1, 0, str(v))
+
+
+def select_runs(configs: list[RunConfig], only: dict[str, tuple], source="<sweep>") -> list[RunConfig]:
+    """The runs of ``configs`` whose recorded value of every key of ``only`` is one of its values, in order.
+
+    A key is a field of the run's configuration (``hidden``, ``tau0``, ``scale`` as recorded in run.json, a
+    number for every Z rule, ...) or an option of its environment (``n_goals``; at its default when not
+    recorded). The ids of the runs kept are those of the whole sweep, so a selection run first and the
+    whole sweep later share their finished runs. An unknown key, or a value that no run has, is a
+    ``ValueError`` naming it.
+    """
+    fields = {f.name for f in dataclasses.fields(RunConfig)} - {"env_kwargs"}
+    defaults = {task: env_defaults(task) for task in {c.task for c in configs}}
+
+    def value(config, key):
+        if key in fields:
+            return getattr(config, key)
+        return config.env_kwargs.get(key, defaults[config.task].get(key))
+
+    known = sorted(fields | {k for d in defaults.values() for k in d})
+    for key, wanted in only.items():
+        if key not in known:
+            raise _err(source, f"--only {key}", f"unknown key (known: {', '.join(known)})")
+        present = [value(c, key) for c in configs]
+        for w in wanted:
+            if not any(_same_value(v, w) for v in present):
+                distinct = {repr(v): v for v in present}.values()
+                have = ", ".join(str(v) for v in sorted(distinct, key=_value_order))
+                raise _err(
+                    source, f"--only {key}", f"no run of the sweep has {key} = {w!r} (its values: {have})"
+                )
+    return [c for c in configs if all(any(_same_value(value(c, k), w) for w in ws) for k, ws in only.items())]
 
 
 def run_id(config: RunConfig) -> str:
