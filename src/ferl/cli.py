@@ -608,7 +608,7 @@ def _say(message, markup=""):
 def _execute_sweep(configs, out, jobs, backend, address, progress):
     """Run a validated sweep with a progress display and a result table."""
     from ferl.experiments.backends import BackendUnavailable, default_jobs, import_ray
-    from ferl.experiments.sweep import finished_runs, run_name, run_sweep, unfinished_runs
+    from ferl.experiments.sweep import run_name, run_sweep, scan_runs
 
     if address is not None and backend is not Backend.ray:
         fail("--address applies to --backend ray only")
@@ -618,8 +618,9 @@ def _execute_sweep(configs, out, jobs, backend, address, progress):
         except BackendUnavailable as exc:
             fail(exc)
     names = {run_name(c) for c in configs}
-    finished = {p.name for p in finished_runs(out)}
-    for _, reason in unfinished_runs(out):
+    done, unfinished = scan_runs(out)
+    finished = {p.name for p, _ in done}
+    for _, reason in unfinished:
         warnings.warn(f"not finished, to be redone: {reason}", stacklevel=1)
     todo = len(names - finished)
     workers = min(jobs or default_jobs(), max(todo, 1))
@@ -682,11 +683,12 @@ def _execute_sweep(configs, out, jobs, backend, address, progress):
 
 def _write_report(out, notes=None):
     """Call ferl.analysis.report.write_report(out); a clear message if that module is not installed."""
-    from ferl.experiments.sweep import finished_runs, unfinished_runs, write_summary
+    from ferl.experiments.sweep import scan_runs, write_summary
 
-    for _, reason in unfinished_runs(out):
+    finished, unfinished = scan_runs(out)
+    for _, reason in unfinished:
         warnings.warn(f"left out of the report: {reason}", stacklevel=1)
-    if not finished_runs(out):
+    if not finished:
         fail(f"{out}: no finished runs here (no {out}/runs/<run>/run.json); run a sweep into it first")
     try:
         write_summary(out)  # the report reads a summary that agrees with the run directories

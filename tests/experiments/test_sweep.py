@@ -16,6 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
+from ferl.analysis.report import load_runs
 from ferl.cli import app
 from ferl.experiments import results
 from ferl.experiments.backends import BackendUnavailable
@@ -32,6 +33,7 @@ from ferl.experiments.sweep import (
     run_id,
     run_name,
     run_sweep,
+    scan_runs,
 )
 
 runner = CliRunner()
@@ -672,3 +674,23 @@ def test_robot_runs_keep_their_trajectories(tmp_path):
     assert set(table["case"]) == {"N->SW"}
     summary = results.read_run(run_dir)
     assert summary["evaluation"]["N->SW"]["steps"] == int(np.sum(table["case"] == "N->SW")) - 1
+
+
+def test_one_scan_checks_each_run_directory_once(reference, tmp_path, monkeypatch):
+    ref_out, _ = reference
+    out = tmp_path / "copy"
+    shutil.copytree(ref_out, out)
+    runs_dir = out / "runs"
+    broken = sorted(p for p in runs_dir.iterdir() if not p.name.startswith("."))[0]
+    (broken / results.EPISODES_FILE).unlink()  # run.json left: unfinished, with its reason
+    (runs_dir / "no-run-json").mkdir()  # not a run: in neither list
+    checked = []
+    original = results.check_finished
+    monkeypatch.setattr(results, "check_finished", lambda d: checked.append(Path(d).name) or original(d))
+    runs, problems = load_runs(out)
+    assert sorted(checked) == sorted(p.name for p in runs_dir.iterdir() if not p.name.startswith("."))
+    assert len(runs) == 7 and broken.name not in {r.name for r in runs}
+    assert len(problems) == 1 and str(broken) in problems[0] and results.EPISODES_FILE in problems[0]
+    finished, unfinished = scan_runs(out)
+    assert [p for p, _ in finished] == finished_runs(out) == sorted(r.path for r in runs)
+    assert [p for p, _ in unfinished] == [broken]

@@ -89,16 +89,10 @@ class Run:
 
 def load_runs(out_dir):
     """``(runs, problems)``: the finished runs under ``OUT/runs`` and a line per directory left out."""
-    from ferl.experiments.sweep import finished_runs, unfinished_runs
+    from ferl.experiments.sweep import scan_runs
 
-    runs = []
-    for path in finished_runs(out_dir):
-        try:
-            runs.append(Run(path, results.check_finished(path)))
-        except ValueError:  # changed since the scan: reported with the unfinished ones below
-            pass
-    problems = [reason for _, reason in unfinished_runs(out_dir)]
-    return runs, problems
+    finished, unfinished = scan_runs(out_dir)
+    return [Run(path, summary) for path, summary in finished], [reason for _, reason in unfinished]
 
 
 def overview_section(runs, problems):

@@ -74,6 +74,7 @@ __all__ = [
     "run_id",
     "run_name",
     "run_sweep",
+    "scan_runs",
     "select_runs",
     "write_summary",
 ]
@@ -136,31 +137,36 @@ def clean_stale_tmp(runs_dir: Path):
             shutil.rmtree(path, ignore_errors=True)
 
 
-def finished_runs(out_dir) -> list[Path]:
-    """The finished run directories under ``<out_dir>/runs``, sorted (finished: a valid ``run.json`` whose
-    files exist and open, :func:`ferl.experiments.results.check_finished`)."""
+def scan_runs(out_dir) -> tuple[list[tuple[Path, dict]], list[tuple[Path, str]]]:
+    """One pass over ``<out_dir>/runs``: ``(finished, unfinished)``, sorted by directory.
+
+    ``finished``: ``(directory, run.json summary)`` of every finished run (a valid ``run.json`` whose files
+    exist and open, :func:`ferl.experiments.results.check_finished`); ``unfinished``: ``(directory,
+    reason)`` of every other directory with a ``run.json``. Each run directory is checked once.
+    """
     runs_dir = Path(out_dir) / RUNS_DIR
+    finished, unfinished = [], []
     if not runs_dir.is_dir():
-        return []
-    return sorted(
-        p for p in runs_dir.iterdir() if not p.name.startswith(".") and p.is_dir() and results.is_finished(p)
-    )
+        return finished, unfinished
+    for p in sorted(runs_dir.iterdir()):
+        if p.name.startswith(".") or not p.is_dir():
+            continue
+        try:
+            finished.append((p, results.check_finished(p)))
+        except ValueError as exc:
+            if (p / results.RUN_FILE).is_file():
+                unfinished.append((p, str(exc)))
+    return finished, unfinished
+
+
+def finished_runs(out_dir) -> list[Path]:
+    """The finished run directories under ``<out_dir>/runs``, sorted (:func:`scan_runs`)."""
+    return [p for p, _ in scan_runs(out_dir)[0]]
 
 
 def unfinished_runs(out_dir) -> list[tuple[Path, str]]:
     """``(directory, reason)`` of every run directory with a ``run.json`` that does not make it finished."""
-    runs_dir = Path(out_dir) / RUNS_DIR
-    if not runs_dir.is_dir():
-        return []
-    out = []
-    for p in sorted(runs_dir.iterdir()):
-        if p.name.startswith(".") or not (p / results.RUN_FILE).is_file():
-            continue
-        try:
-            results.check_finished(p)
-        except ValueError as exc:
-            out.append((p, str(exc)))
-    return out
+    return scan_runs(out_dir)[1]
 
 
 def checkpoint_path(runs_dir: Path, config: RunConfig) -> Path:
@@ -256,11 +262,10 @@ def build_summary(out_dir) -> pa.Table:
     further scalar values a task records in ``run.json``.
     """
     rows = []
-    for directory in finished_runs(out_dir):
+    for directory, summary in scan_runs(out_dir)[0]:
         try:
-            summary = results.check_finished(directory)
             config = RunConfig(**summary["config"])
-        except (ValueError, TypeError, KeyError) as exc:  # changed since the scan, or another ferl version
+        except (ValueError, TypeError, KeyError) as exc:  # a run.json of another ferl version
             warnings.warn(f"{directory}: left out of the summary ({exc})", stacklevel=2)
             continue
         row = {"run_id": run_id(config), "run_dir": directory.name}
