@@ -54,13 +54,12 @@ def final_means(run_dir, window=FINAL_WINDOW):
 def finished_summaries(out_dir):
     """run.json of every finished run under ``out_dir/runs``, with ``final_window_reward`` and
     ``final_window_steps`` (:func:`final_means`) added."""
-    from ferl.experiments.sweep import finished_runs
+    from ferl.experiments.sweep import scan_runs
 
     if not (Path(out_dir) / "runs").is_dir():
         raise ValueError(f"{out_dir}: no runs/ directory")
     out = []
-    for run_dir in finished_runs(out_dir):
-        summary = results.check_finished(run_dir)
+    for run_dir, summary in scan_runs(out_dir)[0]:
         reward, steps = final_means(run_dir)
         out.append(dict(summary, final_window_reward=reward, final_window_steps=steps))
     if not out:

@@ -164,11 +164,6 @@ def finished_runs(out_dir) -> list[Path]:
     return [p for p, _ in scan_runs(out_dir)[0]]
 
 
-def unfinished_runs(out_dir) -> list[tuple[Path, str]]:
-    """``(directory, reason)`` of every run directory with a ``run.json`` that does not make it finished."""
-    return scan_runs(out_dir)[1]
-
-
 def checkpoint_path(runs_dir: Path, config: RunConfig) -> Path:
     """Where a sweep's worker keeps the checkpoint of an unfinished run (hidden from the run scan)."""
     return Path(runs_dir) / f"{CHECKPOINT_PREFIX}{run_name(config)}.npz"
