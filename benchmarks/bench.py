@@ -42,9 +42,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import ferl  # noqa: E402
 from ferl.engine import run as run_engine  # noqa: E402
 from ferl.experiments.benchmark import benchmark_engine  # noqa: E402
-from ferl.experiments.config import METHODS, resolve_config  # noqa: E402
+from ferl.experiments.config import resolve_config  # noqa: E402
 from ferl.experiments.results import atomic_write_bytes  # noqa: E402
 from ferl.experiments.train import make_agent, make_env  # noqa: E402
+from ferl.methods import PAPER_METHODS as METHODS  # noqa: E402  (the NumPy baseline has these three)
 from numpy_baseline import DenseSarsa  # noqa: E402
 
 #: (label, task, env_kwargs) of the benchmarked settings.
