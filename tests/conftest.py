@@ -95,3 +95,14 @@ def make_toy_env():
 def recorder():
     """The :class:`ActionRecorder` wrapper class, for wrapping any environment."""
     return ActionRecorder
+
+
+@pytest.fixture
+def row_traces(monkeypatch):
+    """The digit floor's compiled loop with the row traces of ``ferl.agents.traces`` instead of its default
+    per-state traces (``ferl.agents.image_traces``): for tests that compare it with ``SarsaLambda.learn``
+    bit for bit, which holds only for the same order of additions. ``tests/agents/test_image_traces.py``
+    checks the per-state traces against the row traces."""
+    from ferl.engine import runner
+
+    monkeypatch.setattr(runner, "IMAGE_TRACES", False)

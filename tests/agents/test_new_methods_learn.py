@@ -18,6 +18,8 @@ from ferl.experiments.config import resolve_config
 from ferl.experiments.train import make_agent
 from ferl.methods import METHODS
 
+pytestmark = pytest.mark.usefixtures("row_traces")  # bit for bit against SarsaLambda.learn
+
 KEYS = ("episode", "reward", "steps", "tau")
 RBM_METHODS = [name for name, m in METHODS.items() if m.has_scale]
 

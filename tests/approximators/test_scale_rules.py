@@ -224,6 +224,7 @@ def digit_floor_run(method, episodes=6, seed=4, engine=True):
     return start, agent, out
 
 
+@pytest.mark.usefixtures("row_traces")  # compared with the Python loop bit for bit
 @pytest.mark.parametrize("method", ["scaled-ferl", "scaled-eerl"])
 def test_learned_z_on_the_digit_floor(method):
     start, agent, out = digit_floor_run(method)

@@ -1,8 +1,11 @@
 """ferl.engine.run (the compiled digit-floor loop) against SarsaLambda.learn (the Python loop).
 
-On the same seeds both must give identical episodes (rewards, steps, temperatures) and bit-identical
-parameters, for scaled FERL, plain FERL and NNRL; chunking must not change anything; runs must be
-deterministic; divergence must raise DivergedError carrying the records of the episodes before it.
+On the same seeds both must give identical episodes (rewards, steps, temperatures), for scaled FERL, plain
+FERL and NNRL; chunking must not change anything; runs must be deterministic; divergence must raise
+DivergedError carrying the records of the episodes before it. Every test runs twice: with the row traces,
+whose parameters must equal the Python loop's bit for bit, and with the per-state traces of
+``ferl.agents.image_traces`` (the digit floor's default), the same algorithm in another order, whose
+parameters must equal them to rounding.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import ferl  # noqa: F401  (registers ferl/DigitFloor-v0)
 from ferl.agents.sarsa import DivergedError, SarsaLambda
 from ferl.approximators.free_energy import FreeEnergyQ
 from ferl.approximators.neural_net import NeuralNetQ
-from ferl.engine import load_kernels, run
+from ferl.engine import load_kernels, run, runner
 
 HYPER = {"gamma": 0.96, "lam": 0.8, "tau0": 1.0, "tauk": 0.01}
 KEYS = ("episode", "reward", "steps", "tau")
@@ -26,6 +29,13 @@ CASES = {
     "ferl": (lambda: FreeEnergyQ(784, 4, 20, scale=1.0, seed=1), 0.001),
     "nnrl": (lambda: NeuralNetQ(784, 4, 20, seed=2), 0.001),
 }
+
+
+@pytest.fixture(params=["rows", "images"], autouse=True)
+def input_layer(request, monkeypatch):
+    """The form of the input layer's traces in the digit floor's compiled loop (module docstring)."""
+    monkeypatch.setattr(runner, "IMAGE_TRACES", request.param == "images")
+    return request.param
 
 
 def make_agent(case, seed=3, **overrides):
@@ -42,15 +52,20 @@ def assert_same_records(a, b):
         np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b[k]), err_msg=k)
 
 
-def assert_same_params(agent_a, agent_b):
+def assert_same_params(agent_a, agent_b, layer="rows", rtol=1e-9):
+    """Bit for bit, or to rounding (``rtol``) when one of the two ran with ``layer="images"`` and the other
+    did not."""
     pa, pb = agent_a.approximator.params, agent_b.approximator.params
     assert set(pa) == set(pb)
     for name in pa:
-        np.testing.assert_array_equal(pa[name], pb[name], err_msg=name)
+        if layer == "rows":
+            np.testing.assert_array_equal(pa[name], pb[name], err_msg=name)
+        else:
+            np.testing.assert_allclose(pa[name], pb[name], rtol=rtol, atol=1e-12, err_msg=name)
 
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_engine_equals_learn(case):
+def test_engine_equals_learn(case, input_layer):
     n = 15
     engine_agent, python_agent = make_agent(case), make_agent(case)
     initial = {k: v.copy() for k, v in engine_agent.approximator.params.items()}
@@ -59,7 +74,7 @@ def test_engine_equals_learn(case):
     assert len(out["reward"]) == n
     assert_same_records(out, as_arrays(ref))
     np.testing.assert_array_equal(out["episode"], np.arange(n))
-    assert_same_params(engine_agent, python_agent)
+    assert_same_params(engine_agent, python_agent, input_layer)
     assert engine_agent.episodes_done == python_agent.episodes_done == n
     assert sum(r["steps"] for r in ref) > 100
     assert not np.array_equal(engine_agent.approximator.params["W"], initial["W"])  # it learned
@@ -74,25 +89,25 @@ def test_engine_equals_learn_with_replacing_traces(case):
     out = run(engine_agent, gym.make("ferl/DigitFloor-v0"), n, seed=21)
     ref = python_agent.learn(gym.make("ferl/DigitFloor-v0"), n, seed=21)
     assert_same_records(out, as_arrays(ref))
-    assert_same_params(engine_agent, python_agent)
+    assert_same_params(engine_agent, python_agent)  # exact: the per-state traces are for accumulating ones
     accumulating = make_agent(case)
     run(accumulating, gym.make("ferl/DigitFloor-v0"), n, seed=21)
     assert not np.array_equal(accumulating.approximator.params["W"], engine_agent.approximator.params["W"])
 
 
 @pytest.mark.parametrize("case", ["scaled_ferl", "nnrl"])
-def test_engine_equals_learn_with_truncation(case):
+def test_engine_equals_learn_with_truncation(case, input_layer):
     """A short time limit: both loops must stop (and bootstrap) at the same step."""
     n = 12
     engine_agent, python_agent = make_agent(case), make_agent(case)
     out = run(engine_agent, gym.make("ferl/DigitFloor-v0", max_episode_steps=9), n, seed=4)
     ref = python_agent.learn(gym.make("ferl/DigitFloor-v0", max_episode_steps=9), n, seed=4)
     assert_same_records(out, as_arrays(ref))
-    assert_same_params(engine_agent, python_agent)
+    assert_same_params(engine_agent, python_agent, input_layer)
     assert np.any(out["steps"] == 9) and np.all(out["steps"] <= 9)
 
 
-def test_engine_continues_like_learn():
+def test_engine_continues_like_learn(input_layer):
     """A second run without a seed continues the schedule and the environment's stream, as learn does."""
     engine_agent, python_agent = make_agent("scaled_ferl"), make_agent("scaled_ferl")
     env_e, env_p = gym.make("ferl/DigitFloor-v0"), gym.make("ferl/DigitFloor-v0")
@@ -104,7 +119,7 @@ def test_engine_continues_like_learn():
     assert_same_records(second, as_arrays(ref2))
     np.testing.assert_array_equal(second["episode"], np.arange(6, 12))
     np.testing.assert_allclose(second["tau"], [1.0 / (1 + 0.01 * i) for i in range(6, 12)], rtol=1e-15)
-    assert_same_params(engine_agent, python_agent)
+    assert_same_params(engine_agent, python_agent, input_layer)
 
 
 @pytest.mark.parametrize("case", ["scaled_ferl", "ferl", "nnrl"])
@@ -212,7 +227,7 @@ def test_engine_divergence_from_nan_parameter():
 
 
 @pytest.mark.parametrize(("case", "alpha"), [("scaled_ferl", 200.0), ("ferl", 1.0), ("nnrl", 0.2)])
-def test_engine_divergence_matches_learn(case, alpha):
+def test_engine_divergence_matches_learn(case, alpha, input_layer):
     """Huge alpha: both loops diverge in the same episode; the engine's error carries the records before."""
     n = 300
     engine_agent = make_agent(case, alpha=alpha)
@@ -232,5 +247,5 @@ def test_engine_divergence_matches_learn(case, alpha):
     assert_same_records(records, as_arrays(seen))
     assert_same_records(calls[-1], records)
     assert engine_agent.episodes_done == python_agent.episodes_done == episode
-    for name, value in engine_agent.approximator.params.items():
-        np.testing.assert_array_equal(value, python_agent.approximator.params[name], err_msg=name)
+    # diverging weights (~1e49 here) magnify the rounding differences of the per-state traces
+    assert_same_params(engine_agent, python_agent, input_layer, rtol=1e-3)

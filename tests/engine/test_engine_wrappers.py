@@ -19,6 +19,8 @@ from ferl.approximators.free_energy import FreeEnergyQ
 from ferl.engine import run, uses_compiled_loop
 from ferl.wrappers import keeps_observations
 
+pytestmark = pytest.mark.usefixtures("row_traces")  # bit for bit against SarsaLambda.learn
+
 HYPER = {"gamma": 0.96, "lam": 0.8, "tau0": 1.0, "tauk": 0.01}
 ROBOT_INPUTS = 738 * 6 + 3  # one goal
 

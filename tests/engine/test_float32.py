@@ -27,6 +27,8 @@ from ferl.engine.digit_floor import run_digit_floor
 from ferl.experiments.config import resolve_config
 from ferl.experiments.train import make_agent, train
 
+pytestmark = pytest.mark.usefixtures("row_traces")  # bit for bit against SarsaLambda.learn
+
 FLOAT32_2D = types.Array(types.float32, 2, "C")
 
 

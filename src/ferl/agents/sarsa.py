@@ -70,6 +70,7 @@ def _remember(m, tr, idx, val, nnz):
         tr.state_idx[n] = idx[n]
         tr.state_val[n] = val[n]
     tr.state_nnz[0] = nnz
+    tr_.remember(tr)
     _cache_forward(m, tr)
 
 
@@ -125,7 +126,7 @@ def sarsa_step(m, tr, action, reward, terminal, nidx, nval, nnnz, gamma, lam, al
     sums = tr.sums
     idx, val, nnz = tr.state_idx, tr.state_val, tr.state_nnz[0]
     if tr.fwd_info[0] != 1.0:
-        tr_.input_sums(tr, idx, val, nnz)
+        tr_.state_sums(tr)
         _cache_forward(m, tr)
     # Q_t(s_t, a_t) and the factors of its gradient (eq. 10 / 15) under the current parameters.
     q_sa = protocol.value_and_gradient(m, tr.fwd, tr.fwd_info[1], action, g, step[width:])

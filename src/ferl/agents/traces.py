@@ -61,10 +61,18 @@ In the lazy layer, replacing the trace of an active row is: fold that row (W[i] 
 E_hat[i] = 0), then add the gradient as an accumulating trace would. The kernels tell the two classes apart
 at compile time (:func:`is_replacing`), so each class gets its own machine code and that of accumulating
 traces has no test of the trace type in it.
+
+**Other forms of the same traces.** The learner reaches the input layer only through :func:`input_sums`,
+:func:`add_input_gradient`, :func:`fold`, :func:`state_sums`, :func:`remember` and :func:`declare`, which
+Numba resolves at compile time from the traces' class: the row kernels here (``row_*``) for :class:`Traces`
+and :class:`ReplacingTraces`, or those another class registers with :func:`register_layer`.
+``ferl.agents.image_traces`` is one: the same lazy traces kept per visited state, which the digit floor's
+loop uses (most of a step's row work disappears there).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -243,7 +251,7 @@ def decay(tr, gamma_lambda):
 
 
 @kernel(inline="always")
-def input_sums(tr, idx, val, nnz):
+def row_input_sums(tr, idx, val, nnz):
     """Row sums of the input layer over the sparse state ``(idx, val)[:nnz]``, into ``tr.sums`` (2M,).
 
     ``sums[:M]`` gets ``sum_i s_i [W[i], b_state[i]]`` and ``sums[M:]`` ``sum_i s_i [E_hat[i], E_bs[i]]``; the
@@ -278,7 +286,7 @@ def input_sums(tr, idx, val, nnz):
 
 
 @kernel(inline="always")
-def add_input_gradient(tr, idx, val, nnz):
+def row_add_input_gradient(tr, idx, val, nnz):
     """e <- e + g for the input layer, where g_i = s_i * grad and ``grad = tr.step[M:]`` (M numbers: the
     gradient factors of W[i], and of b_state[i] for the free energy).
 
@@ -378,8 +386,8 @@ def apply_update(head, b_action, b_hidden, tr, alpha_delta):
     _axpy1(b_hidden, alpha_delta, tr.E_bh)
 
 
-@kernel
-def fold(tr, reset):
+@kernel(inline="always")
+def row_fold(tr, reset):
     """Fold beta*E_hat into the stored weights over the touched rows; with ``reset`` also zero every trace
     (episode end). A reset also drops the cached forward pass (``fwd_info[0] = 0``).
     """
@@ -407,3 +415,134 @@ def fold(tr, reset):
         tr.fwd_info[0] = 0.0
     tr.scalars[0] = 1.0
     tr.scalars[1] = 0.0
+
+
+@kernel(inline="always")
+def row_state_sums(tr):
+    """:func:`row_input_sums` over the learner's own copy of s_t."""
+    row_input_sums(tr, tr.state_idx, tr.state_val, tr.state_nnz[0])
+
+
+@kernel(inline="always")
+def _nothing(tr):
+    pass
+
+
+@kernel(inline="always")
+def _nothing_key(tr, key):
+    pass
+
+
+# The input layer's operations, by trace class. Traces and ReplacingTraces use the row kernels above; another
+# representation of the same lazy traces registers its own (``ferl.agents.image_traces``). The learner calls
+# the generic functions below, which Numba resolves at compile time from the traces' type, as
+# ``ferl.approximators.protocol`` does for the methods. Their overloads are not inline="always" (Numba's
+# IR inlining): inlined into sarsa.q_values, input_sums then _remember's copy loop wrote nothing (Numba
+# 0.68.1), a wrong s_t that the tests caught. LLVM still inlines the small compiled functions.
+LAYER_OPERATIONS = ("input_sums", "add_input_gradient", "fold", "state_sums", "remember", "declare")
+_ROW_KERNELS = {
+    "input_sums": row_input_sums,
+    "add_input_gradient": row_add_input_gradient,
+    "fold": row_fold,
+    "state_sums": row_state_sums,
+    "remember": _nothing,
+    "declare": _nothing_key,
+}
+_LAYER_KERNELS: dict[type, dict[str, Callable]] = {}
+
+
+def register_layer(traces_class: type, **kernels: Callable) -> None:
+    """Make ``kernels`` (one per name of :data:`LAYER_OPERATIONS`) the input-layer operations of
+    ``traces_class``."""
+    missing = sorted(set(LAYER_OPERATIONS) - set(kernels))
+    extra = sorted(set(kernels) - set(LAYER_OPERATIONS))
+    if missing or extra:
+        raise TypeError(f"register_layer({traces_class.__name__}): missing {missing}, unknown {extra}")
+    _LAYER_KERNELS[traces_class] = dict(kernels)
+
+
+def _layer_kernel(tr_type, name):
+    """The kernel ``name`` for traces of Numba type ``tr_type``."""
+    return _LAYER_KERNELS.get(getattr(tr_type, "instance_class", None), _ROW_KERNELS)[name]
+
+
+def _python_kernel(tr, name):
+    return _LAYER_KERNELS.get(type(tr), _ROW_KERNELS)[name]
+
+
+def input_sums(tr, idx, val, nnz):
+    """The row sums of the state ``(idx, val)[:nnz]`` into ``tr.sums`` (:func:`row_input_sums`)."""
+    return _python_kernel(tr, "input_sums")(tr, idx, val, nnz)
+
+
+def add_input_gradient(tr, idx, val, nnz):
+    """e <- e + g for the input rows of s_t = ``(idx, val)[:nnz]`` (:func:`row_add_input_gradient`)."""
+    return _python_kernel(tr, "add_input_gradient")(tr, idx, val, nnz)
+
+
+def state_sums(tr):
+    """:func:`input_sums` of the learner's s_t (its own copy, or whatever the traces keep of it)."""
+    return _python_kernel(tr, "state_sums")(tr)
+
+
+def remember(tr):
+    """The state whose sums are in ``tr.sums`` becomes s_t (the row traces need nothing beyond the copy of
+    its indices that ``sarsa._remember`` makes)."""
+    return _python_kernel(tr, "remember")(tr)
+
+
+def declare(tr, key):
+    """Tell the traces which of the task's states the next :func:`input_sums` sums (``image_traces`` keys
+    its cache on it; the row traces ignore it)."""
+    return _python_kernel(tr, "declare")(tr, key)
+
+
+@overload(input_sums)
+def _input_sums(tr, idx, val, nnz):
+    f = _layer_kernel(tr, "input_sums")
+    return lambda tr, idx, val, nnz: f(tr, idx, val, nnz)
+
+
+@overload(add_input_gradient)
+def _add_input_gradient(tr, idx, val, nnz):
+    f = _layer_kernel(tr, "add_input_gradient")
+    return lambda tr, idx, val, nnz: f(tr, idx, val, nnz)
+
+
+@overload(state_sums)
+def _state_sums(tr):
+    f = _layer_kernel(tr, "state_sums")
+    return lambda tr: f(tr)
+
+
+@overload(remember)
+def _remember(tr):
+    f = _layer_kernel(tr, "remember")
+    if f is _nothing:
+        return lambda tr: None
+    return lambda tr: f(tr)
+
+
+@overload(declare)
+def _declare(tr, key):
+    f = _layer_kernel(tr, "declare")
+    if f is _nothing_key:
+        return lambda tr, key: None
+    return lambda tr, key: f(tr, key)
+
+
+def _fold_any(tr, reset):
+    return _python_kernel(tr, "fold")(tr, reset)
+
+
+@overload(_fold_any)
+def _fold_any_overload(tr, reset):
+    f = _layer_kernel(tr, "fold")
+    return lambda tr, reset: f(tr, reset)
+
+
+@kernel
+def fold(tr, reset):
+    """Fold beta*E_hat into the stored weights (:func:`row_fold` for the row traces); with ``reset`` also
+    zero every trace (episode end) and drop the cached forward pass."""
+    _fold_any(tr, reset)

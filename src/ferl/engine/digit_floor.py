@@ -38,6 +38,7 @@ def run_digit_floor(
         state = START_DIGIT - 1
         idx = active_idx[state, choice[state]]
         nnz = active_count[state, choice[state]]
+        tr_.declare(tr, state)  # the key of the state summed next (ferl.agents.image_traces; rows: nothing)
         action = select_action(m, tr, idx, ones, nnz, tau, agent_rng, work, q)
         if action < 0:
             return e
@@ -49,6 +50,7 @@ def run_digit_floor(
             total += reward
             nidx = active_idx[nstate, choice[nstate]]
             nnnz = active_count[nstate, choice[nstate]]
+            tr_.declare(tr, nstate)
             next_action, delta = sarsa_step(
                 m,
                 tr,

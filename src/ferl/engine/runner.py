@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from ferl import compiled
+from ferl.agents import image_traces
 from ferl.agents.sarsa import DivergedError, SarsaLambda, check_env
 from ferl.checks import episode_count
 from ferl.engine.digit_floor import run_digit_floor
@@ -45,11 +46,19 @@ def _schedule_args(agent, first_episode, n, reset_first):
             agent.rng, agent._work, agent._q)  # fmt: skip
 
 
+#: Whether the digit floor's loop keeps the input layer's traces per state (``ferl.agents.image_traces``)
+#: where they apply; False runs the row traces that every other loop uses (the tests compare the two).
+IMAGE_TRACES = True
+
+
 def digit_floor_chunk(agent, env, first_episode, n, reset_first, max_steps):
     base = env.unwrapped
+    traces = agent.traces
+    if IMAGE_TRACES and image_traces.applies(traces, agent.gamma, agent.lam):
+        traces = image_traces.image_traces(traces, base.active_idx.shape[0])  # the states are binary images
     out = {"reward": np.zeros(n), "steps": np.zeros(n, dtype=np.int64), "tau": np.zeros(n)}
     done = run_digit_floor(
-        *_learner_args(agent),
+        agent.approximator.kernel_model(), traces,
         base.next_state, base.reward_table, base.terminal_table, base.active_idx, base.active_count,
         base.choice, base.np_random, max_steps,
         *_schedule_args(agent, first_episode, n, reset_first), np.ones(base.active_idx.shape[2]),
