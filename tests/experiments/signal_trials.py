@@ -61,8 +61,14 @@ def children_of(pid: int) -> list[int]:
     return out
 
 
-def start_sweep(workdir: Path, toml: str = SWEEP, jobs: int = 2) -> subprocess.Popen:
-    """``ferl sweep`` in a session of its own (so that its whole process group can be signalled)."""
+def start_sweep(
+    workdir: Path, toml: str = SWEEP, jobs: int = 2, sigint_ignored: bool = False
+) -> subprocess.Popen:
+    """``ferl sweep`` in a session of its own (so that its whole process group can be signalled).
+
+    SIGINT starts at its default, as from a terminal, or ignored (``sigint_ignored``), as for a background
+    job of a script.
+    """
     workdir.mkdir(parents=True, exist_ok=True)
     spec = workdir / "sweep.toml"
     spec.write_text(toml)
@@ -70,8 +76,28 @@ def start_sweep(workdir: Path, toml: str = SWEEP, jobs: int = 2) -> subprocess.P
     cmd += ["--jobs", str(jobs), "--no-progress"]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, env=env
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        env=env,
+        preexec_fn=_sigint_as_in_a_background_job if sigint_ignored else _sigint_as_in_a_terminal,
     )
+
+
+def _sigint_as_in_a_background_job():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _sigint_as_in_a_terminal():
+    """SIGINT back to its default in the sweep, as for a command started from a terminal.
+
+    A test run started in the background by a shell without job control (``cmd &`` in a script) inherits
+    SIGINT ignored, the sweep inherits that from it, and ferl keeps an ignored SIGINT ignored (POSIX): the
+    Ctrl-C trials then failed with "no exit 5.0 s after SIGINT" although the sweep did what it should.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def wait_for_workers(proc: subprocess.Popen, n: int = 2, timeout: float = 60.0) -> list[int]:

@@ -39,6 +39,24 @@ def test_a_signal_stops_the_sweep_at_once_and_cleanly(tmp_path, sig, delay):
     assert problem is None, problem
 
 
+def test_a_sweep_started_with_sigint_ignored_keeps_it_ignored_and_stops_on_sigterm(tmp_path):
+    # POSIX: a background job of a script starts with SIGINT ignored; ferl leaves it so (SIGTERM stops it).
+    proc = st.start_sweep(tmp_path, sigint_ignored=True)
+    try:
+        st.wait_for_workers(proc)
+        os.killpg(proc.pid, signal.SIGINT)
+        time.sleep(1.0)  # five times the driver's POLL_SECONDS
+        assert proc.poll() is None, "the sweep stopped on a SIGINT that it was started ignoring"
+        os.kill(proc.pid, signal.SIGTERM)
+        out, err = proc.communicate(timeout=st.EXIT_WITHIN)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 143, err
+    assert "terminated: finished runs are kept" in " ".join(err.split())
+
+
 def test_workers_exit_when_the_driver_is_killed(tmp_path):
     proc = st.start_sweep(tmp_path)
     try:
