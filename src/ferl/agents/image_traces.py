@@ -137,18 +137,15 @@ def _new_slot(tr, key, idx, nnz):
     V = tr.V
     layer = tr.layer
     width = layer.shape[1] // 2
+    row_sums = S[slot]
     for k in range(2 * width):
-        S[slot, k] = 0.0
-    n = 0  # the rows' traces are zero (they stay in V until the episode ends): only their weights are summed
-    while n + 4 <= nnz:  # four rows per addition into S, as row_input_sums does
-        i0, i1, i2, i3 = tr_._row(idx[n]), tr_._row(idx[n + 1]), tr_._row(idx[n + 2]), tr_._row(idx[n + 3])
-        for k in range(width):
-            S[slot, k] += (layer[i0, k] + layer[i1, k]) + (layer[i2, k] + layer[i3, k])
-        n += 4
+        row_sums[k] = 0.0
+    # The rows' traces are zero (they stay in V until the episode ends): only their weights are summed.
+    n = tr_.add_binary_rows(row_sums, layer, idx, nnz, width)
     while n < nnz:
         i = tr_._row(idx[n])
         for k in range(width):
-            S[slot, k] += layer[i, k]
+            row_sums[k] += layer[i, k]
         n += 1
     for other in range(slot):
         o = overlap[slot, other]
@@ -255,11 +252,7 @@ def image_fold(tr, reset):
         tr.n_slots[0] = 0
         tr.key[1] = -1
         tr.key[2] = -1
-        tr_._scale2(tr.E_head, 0.0)  # as row_fold does
-        tr_._scale1(tr.E_ba, 0.0)
-        tr_._scale1(tr.E_bh, 0.0)
-        tr.E_scale[0] = 0.0
-        tr.fwd_info[0] = 0.0
+        tr_.clear_small_traces(tr)
     tr.scalars[0] = 1.0
     tr.scalars[1] = 0.0
 

@@ -271,18 +271,28 @@ def row_input_sums(tr, idx, val, nnz):
     n_binary = 0  # leading entries with s_i = 1: all of a digit, all but the robot's proximity values
     while n_binary < nnz and val[n_binary] == 1.0:
         n_binary += 1
-    n = 0
-    while n + 4 <= n_binary:
-        i0, i1, i2, i3 = _row(idx[n]), _row(idx[n + 1]), _row(idx[n + 2]), _row(idx[n + 3])
-        for k in range(width2):
-            sums[k] += (layer[i0, k] + layer[i1, k]) + (layer[i2, k] + layer[i3, k])
-        n += 4
+    n = add_binary_rows(sums, layer, idx, n_binary, width2)
     while n < nnz:
         i = _row(idx[n])
         s = val[n]
         for k in range(width2):
             sums[k] += layer[i, k] * s  # exact for s = 1
         n += 1
+
+
+@kernel(inline="always")
+def add_binary_rows(sums, layer, idx, n_rows, n_columns):
+    """``sums[:n_columns] += layer[i, :n_columns]`` for the rows ``i`` of ``idx[:n_rows]``, four rows per
+    addition into ``sums`` (:func:`row_input_sums` says why, and that this fixes the order of the
+    additions); returns how many rows it added, the largest multiple of four up to ``n_rows``: the caller
+    adds the rest."""
+    n = 0
+    while n + 4 <= n_rows:
+        i0, i1, i2, i3 = _row(idx[n]), _row(idx[n + 1]), _row(idx[n + 2]), _row(idx[n + 3])
+        for k in range(n_columns):
+            sums[k] += (layer[i0, k] + layer[i1, k]) + (layer[i2, k] + layer[i3, k])
+        n += 4
+    return n
 
 
 @kernel(inline="always")
@@ -408,13 +418,20 @@ def row_fold(tr, reset):
                 layer[i, width + k] *= c
     if reset:
         tr.n_touched[0] = 0
-        _scale2(tr.E_head, 0.0)
-        _scale1(tr.E_ba, 0.0)
-        _scale1(tr.E_bh, 0.0)
-        tr.E_scale[0] = 0.0
-        tr.fwd_info[0] = 0.0
+        clear_small_traces(tr)
     tr.scalars[0] = 1.0
     tr.scalars[1] = 0.0
+
+
+@kernel(inline="always")
+def clear_small_traces(tr):
+    """Zero the dense traces (the head, the action and hidden biases, a learned Z) and drop the cached
+    forward pass: what every fold with ``reset`` does besides clearing the input layer's traces."""
+    _scale2(tr.E_head, 0.0)
+    _scale1(tr.E_ba, 0.0)
+    _scale1(tr.E_bh, 0.0)
+    tr.E_scale[0] = 0.0
+    tr.fwd_info[0] = 0.0
 
 
 @kernel(inline="always")
@@ -518,16 +535,12 @@ def _state_sums(tr):
 @overload(remember)
 def _remember(tr):
     f = _layer_kernel(tr, "remember")
-    if f is _nothing:
-        return lambda tr: None
     return lambda tr: f(tr)
 
 
 @overload(declare)
 def _declare(tr, key):
     f = _layer_kernel(tr, "declare")
-    if f is _nothing_key:
-        return lambda tr, key: None
     return lambda tr, key: f(tr, key)
 
 
