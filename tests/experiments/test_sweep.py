@@ -293,6 +293,23 @@ def test_stale_tmp_and_unfinished_runs_are_redone(reference, tmp_path):
     assert_same_sweep(out, ref_out)
 
 
+def test_checkpoints_of_finished_runs_are_deleted_and_others_kept(reference, tmp_path):
+    configs = tiny_configs()
+    out = tmp_path / "sweep"
+    run_sweep(configs[:2], out, jobs=1, progress=False)
+    runs_dir = out / "runs"
+    # left by a sweep that was killed after another sweep (or ferl train) had finished the same run
+    stale = checkpoint_path(runs_dir, configs[0])
+    stale.write_bytes(b"a checkpoint")
+    # the checkpoint of a run that no sweep has finished, which a later sweep of it resumes from
+    pending = checkpoint_path(runs_dir, configs[5])
+    pending.write_bytes(b"a checkpoint")
+    outcome = run_sweep(configs[:3], out, jobs=1, progress=False)
+    assert (outcome.done, outcome.skipped) == (1, 2)
+    assert not stale.exists()
+    assert pending.read_bytes() == b"a checkpoint"
+
+
 def test_summary_matches_run_directories(reference, tmp_path):
     out, _ = reference
     table = pq.read_table(out / "summary.parquet")

@@ -137,6 +137,17 @@ def clean_stale_tmp(runs_dir: Path):
             shutil.rmtree(path, ignore_errors=True)
 
 
+def clean_finished_checkpoints(runs_dir: Path):
+    """Delete the checkpoints of runs that are finished (by this sweep, another sweep or ``ferl train``):
+    nothing resumes from them. The checkpoints of unfinished runs stay for the sweep that resumes them."""
+    if not runs_dir.is_dir():
+        return
+    for path in runs_dir.glob(f"{CHECKPOINT_PREFIX}*.npz"):
+        name = path.name.removeprefix(CHECKPOINT_PREFIX).removesuffix(".npz")
+        if results.is_finished(runs_dir / name):
+            path.unlink(missing_ok=True)
+
+
 def scan_runs(out_dir) -> tuple[list[tuple[Path, dict]], list[tuple[Path, str]]]:
     """One pass over ``<out_dir>/runs``: ``(finished, unfinished)``, sorted by directory.
 
@@ -184,6 +195,7 @@ def write_run(runs_dir: Path, config: RunConfig, payload: dict) -> Path:
     fsync_dir(tmp)
     if results.is_finished(final):  # another sweep finished the same run meanwhile
         shutil.rmtree(tmp)
+        checkpoint_path(runs_dir, config).unlink(missing_ok=True)
         return final
     if final.exists():  # an unfinished directory (a crash, a corrupt file): replace it
         shutil.rmtree(final)
@@ -358,6 +370,7 @@ def run_sweep(
     runs_dir = out_dir / RUNS_DIR
     runs_dir.mkdir(parents=True, exist_ok=True)
     clean_stale_tmp(runs_dir)
+    clean_finished_checkpoints(runs_dir)
     unique = list({run_name(c): c for c in configs}.values())
     todo = [c for c in unique if not results.is_finished(runs_dir / run_name(c))]
     skipped = len(unique) - len(todo)
