@@ -595,6 +595,16 @@ AddressOpt = Annotated[
 YesOpt = Annotated[
     bool, typer.Option("--yes", help="Run a sweep of more than 10,000 runs without refusing it.")
 ]
+OnlyOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        metavar="KEY=V[,V]",
+        help="Only the runs whose recorded KEY (hidden, tau0, scale, n_goals, ...) is one of these "
+        "values (repeat for more keys). With --runs and --methods: a part of a study first, into the "
+        "same directory; the whole study later skips the runs it finished.",
+        show_default="every run",
+    ),
+]
 SweepOutOpt = Annotated[
     Path | None,
     typer.Option("--out", "-o", help="Sweep directory.", show_default="results/NAME of the sweep or preset"),
@@ -743,26 +753,13 @@ def sweep(
         str | None,
         typer.Option(help="Comma list of the methods to run.", show_default="the file's"),
     ] = None,
-    only: Annotated[
-        list[str] | None,
-        typer.Option(
-            metavar="KEY=V[,V]",
-            help="Only the runs whose recorded KEY (hidden, tau0, scale, n_goals, ...) is one of these "
-            "values (repeat for more keys). With --runs and --methods: a part of a sweep first, into the "
-            "same directory; the whole sweep later skips the runs it finished.",
-            show_default="every run",
-        ),
-    ] = None,
+    only: OnlyOpt = None,
 ):
     """Run every combination of a sweep file; finished runs are skipped, so rerun to resume."""
-    from ferl.experiments.sweep import expand_spec, parse_only, read_sweep_spec, select_runs
-
     method_list = _parse_methods(methods)
     try:
         config = _sweep_file(config)
-        spec = read_sweep_spec(config).with_overrides(runs=runs, methods=method_list)
-        _confirm_size(spec, yes)
-        configs = select_runs(expand_spec(spec), parse_only(only or []), str(config))
+        configs = _sweep_configs(config, only, yes, runs=runs, methods=method_list)
     except ValueError as exc:
         fail(exc)
     outcome = _execute_sweep(configs, out or Path("results") / config.stem, jobs, backend, address, progress)
@@ -782,13 +779,28 @@ def _sweep_file(config: Path) -> Path:
         raise ValueError(f"{config}: no such sweep file, and {exc}") from None
 
 
-def _confirm_size(spec, yes):
+def _sweep_configs(path, only, yes, **overrides):
+    """The run configurations of the sweep file ``path`` with ``overrides`` (runs, episodes, methods) and
+    the ``--only`` selection; ``ValueError`` for a bad file or selection, and for more than CONFIRM_ABOVE
+    runs (counted after the selection) without ``--yes``."""
+    from ferl.experiments.sweep import expand_spec, parse_only, read_sweep_spec, select_runs
+
+    spec = read_sweep_spec(path).with_overrides(**overrides)
+    if not only:  # counted before expanding: a mistyped grid of millions is refused at once
+        _confirm_size(spec.n_runs, spec.source, yes)
+        return expand_spec(spec)
+    configs = select_runs(expand_spec(spec), parse_only(only), str(path))
+    _confirm_size(len(configs), spec.source, yes)
+    return configs
+
+
+def _confirm_size(n_runs, source, yes):
     """Refuse a sweep of more than CONFIRM_ABOVE runs unless ``--yes`` was given."""
     from ferl.experiments.sweep_spec import CONFIRM_ABOVE
 
-    if spec.n_runs > CONFIRM_ABOVE and not yes:
+    if n_runs > CONFIRM_ABOVE and not yes:
         raise ValueError(
-            f"{spec.source}: {spec.n_runs:,} runs, more than {CONFIRM_ABOVE:,}; pass --yes to run them all"
+            f"{source}: {n_runs:,} runs, more than {CONFIRM_ABOVE:,}; pass --yes to run them all"
         )
 
 
@@ -805,19 +817,17 @@ def _parse_methods(methods):
 
 
 def _reproduce(preset, quick, runs, episodes, methods, out, jobs, backend, address, progress, yes=False,
-               extended=False):  # fmt: skip
-    from ferl.experiments.sweep import expand_spec, preset_path, read_sweep_spec
+               extended=False, only=None):  # fmt: skip
+    from ferl.experiments.sweep import preset_path
 
     if quick and extended:
         fail("give --quick or --extended, not both (the extended study has no quick form)")
     name = f"{preset}-quick" if quick else f"{preset}-extended" if extended else preset
     method_list = _parse_methods(methods)
     try:
-        spec = read_sweep_spec(preset_path(name)).with_overrides(
-            runs=runs, episodes=episodes, methods=method_list
+        configs = _sweep_configs(
+            preset_path(name), only, yes, runs=runs, episodes=episodes, methods=method_list
         )
-        _confirm_size(spec, yes)
-        configs = expand_spec(spec)
     except ValueError as exc:
         fail(exc)
     out = out or Path("results") / name
@@ -882,11 +892,24 @@ def reproduce_gridworld(
     address: AddressOpt = None,
     progress: ProgressOpt = True,
     yes: YesOpt = False,
+    only: OnlyOpt = None,
 ):
     """Digit floor study (section 3.1): 3 methods x 9 exploration schedules x 20 runs, then the report
     (--extended: the 4 new methods, 720 runs)."""
     _reproduce(
-        "gridworld", quick, runs, episodes, methods, out, jobs, backend, address, progress, yes, extended
+        "gridworld",
+        quick,
+        runs,
+        episodes,
+        methods,
+        out,
+        jobs,
+        backend,
+        address,
+        progress,
+        yes,
+        extended,
+        only,
     )
 
 
@@ -910,10 +933,13 @@ def reproduce_robot(
     address: AddressOpt = None,
     progress: ProgressOpt = True,
     yes: YesOpt = False,
+    only: OnlyOpt = None,
 ):
     """Robot navigation study (section 3.2): 1-4 goals x 3 methods x 10 runs, then the report
     (--extended: the 4 new methods with 1 and 4 goals, 80 runs)."""
-    _reproduce("robot", quick, runs, episodes, methods, out, jobs, backend, address, progress, yes, extended)
+    _reproduce(
+        "robot", quick, runs, episodes, methods, out, jobs, backend, address, progress, yes, extended, only
+    )
 
 
 @app.command()

@@ -647,6 +647,35 @@ def test_cli_reproduce_gridworld_quick_smoke(tmp_path, fake_report):
     assert "report written" in result.output
 
 
+def test_cli_reproduce_runs_the_part_that_only_selects(tmp_path, fake_report):
+    out = tmp_path / "repro"
+    args = ["reproduce", "gridworld", "--quick", "--runs", "1", "--episodes", "20", "--methods", "ferl"]
+    result = runner.invoke(
+        app, [*args, "--only", "tau0=1.0", "--out", str(out), "--jobs", "1", "--no-progress"]
+    )
+    assert result.exit_code == 0, result.output
+    configs = [json.loads((d / "run.json").read_text())["config"] for d in finished_runs(out)]
+    assert [(c["method"], c["tau0"], c["seed"]) for c in configs] == [("ferl", 1.0, 0)]
+    assert fake_report == [out]
+    bad = runner.invoke(app, [*args, "--only", "tau0=7.0", "--out", str(out), "--no-progress"])
+    assert bad.exit_code == 2 and "tau0" in bad.output
+
+
+def test_cli_sweep_counts_the_runs_for_yes_after_only(tmp_path, monkeypatch):
+    import ferl.experiments.sweep_spec as sweep_spec
+
+    monkeypatch.setattr(sweep_spec, "CONFIRM_ABOVE", 3)
+    spec = write_toml(
+        tmp_path, 'task = "gridworld"\nmethods = ["nnrl"]\nruns = 2\nepisodes = 5\n[grid]\nhidden = [3, 4]\n'
+    )
+    args = ["sweep", str(spec), "--out", str(tmp_path / "out"), "-j", "1", "--no-progress"]
+    refused = runner.invoke(app, args)
+    assert refused.exit_code == 2 and "4 runs, more than 3" in " ".join(refused.output.split())
+    part = runner.invoke(app, [*args, "--only", "hidden=3"])
+    assert part.exit_code == 0, part.output
+    assert len(finished_runs(tmp_path / "out")) == 2
+
+
 def test_cli_reproduce_bad_methods(tmp_path, fake_report):
     result = runner.invoke(app, ["reproduce", "gridworld", "--methods", "ferl,sarsa", "--out", str(tmp_path)])
     assert result.exit_code == 2
