@@ -72,6 +72,8 @@ def test_resumed_run_is_bit_identical(tmp_path, uninterrupted, case, stop_at):
         train(config, out, chunk=chunk)  # neither resume nor overwrite: refused
     resumed = train(config, out, resume=True, chunk=chunk)
     assert resumed.summary["resumed_at_episode"] == stop_at * chunk
+    for clock in ("wall_seconds", "cpu_seconds"):  # the time before the interruption is counted too
+        assert resumed.summary[clock] > saved.meta[clock] > 0.0, clock
     assert_same_run(uninterrupted[case], resumed)
     assert results.is_finished(out) and not (out / results.CHECKPOINT_FILE).exists()
 

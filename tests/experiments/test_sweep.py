@@ -71,6 +71,7 @@ def run_files(out):
     for directory in finished_runs(out):
         summary = json.loads((directory / results.RUN_FILE).read_text())
         summary.pop("wall_seconds")
+        summary.pop("cpu_seconds")
         summary.pop("kernel_load_seconds")
         del summary["provenance"]["utc"], summary["provenance"]["command"]
         with np.load(directory / results.PARAMS_FILE) as params:
@@ -93,7 +94,7 @@ def assert_same_sweep(a, b):
             np.testing.assert_array_equal(par_a[key], par_b[key], err_msg=f"{name}: {key}")
     for out in (a, b):
         assert not list((out / "runs").glob(".tmp-*")), "temporary run directories left behind"
-    timings = ["wall_seconds", "kernel_load_seconds"]
+    timings = ["wall_seconds", "cpu_seconds", "kernel_load_seconds"]
     table_a = pq.read_table(a / "summary.parquet").drop_columns(timings)
     table_b = pq.read_table(b / "summary.parquet").drop_columns(timings)
     assert table_a.equals(table_b)
@@ -333,6 +334,7 @@ def test_summary_matches_run_directories(reference, tmp_path):
             "diverged",
             "diverged_episode",
             "wall_seconds",
+            "cpu_seconds",
             "kernel_load_seconds",
             "ferl_source_sha256",
         ):

@@ -57,6 +57,7 @@ def test_run_json_records_everything(small_run):
         "greedy_optimal_fraction",
         "total_steps",
         "wall_seconds",
+        "cpu_seconds",
         "kernel_load_seconds",
         "data_source",
         "ferl_version",
@@ -67,6 +68,8 @@ def test_run_json_records_everything(small_run):
     assert isinstance(summary["success"], bool)
     assert 0.0 <= summary["greedy_optimal_fraction"] <= 1.0
     assert summary["total_steps"] == int(result.records["steps"].sum())
+    # learning is one thread: its CPU time is positive and no more than its wall time (plus clock grain)
+    assert 0.0 < summary["cpu_seconds"] <= summary["wall_seconds"] + 0.02
     assert summary["data_source"] == "first 1000 MNIST training images, shipped with ferl"
 
 

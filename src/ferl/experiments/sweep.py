@@ -14,8 +14,8 @@ records, summary and learned model to this driver. The driver writes the run int
 ``<out>/runs/.tmp-<name>-<pid>`` with :func:`ferl.experiments.train.save_run` and then renames it into
 place, so a run directory exists only complete. Running the same sweep again skips the finished runs
 and redoes the rest (temporary directories of dead processes are deleted), so a sweep killed at any
-moment and started again ends with exactly the files of an uninterrupted one (the timings ``wall_seconds``
-and ``kernel_load_seconds`` and the time and command line of ``provenance`` aside).
+moment and started again ends with exactly the files of an uninterrupted one (the timings ``wall_seconds``,
+``cpu_seconds`` and ``kernel_load_seconds`` and the time and command line of ``provenance`` aside).
 
 A run that diverges is a result (``diverged`` in its summary). A run that raises is reported by name,
 its traceback goes to ``failures.log``, the sweep goes on, and :class:`SweepOutcome` counts it as failed.
@@ -235,6 +235,7 @@ _RESULT_COLUMNS = [
     ("diverged", pa.bool_()),
     ("diverged_episode", pa.int64()),
     ("wall_seconds", pa.float64()),
+    ("cpu_seconds", pa.float64()),
     ("kernel_load_seconds", pa.float64()),
     ("data_source", pa.string()),
     ("ferl_version", pa.string()),
@@ -264,9 +265,9 @@ def build_summary(out_dir) -> pa.Table:
     (sorted JSON) and one ``env_<key>`` column per environment option, then ``success``,
     ``greedy_optimal_fraction`` (null for the robot task), ``final_mean_reward``, ``final_mean_steps``,
     ``episodes_done``, ``total_steps``, ``diverged``, ``diverged_episode``, ``wall_seconds``,
-    ``kernel_load_seconds`` (null for runs of older versions), ``data_source``, ``ferl_version``,
-    ``ferl_source_sha256`` (null for runs of older versions) and any
-    further scalar values a task records in ``run.json``.
+    ``cpu_seconds`` and ``kernel_load_seconds`` (null for runs of older versions), ``data_source``,
+    ``ferl_version``, ``ferl_source_sha256`` (null for runs of older versions) and any further scalar
+    values a task records in ``run.json``.
     """
     rows = []
     for directory, summary in scan_runs(out_dir)[0]:

@@ -158,11 +158,12 @@ def train(
     checkpoint = Path(checkpoint) if checkpoint is not None else None
     env, agent, env_seed = make_agent(config)  # every check of the config and the environment
     stamp = {"config": config.to_dict(), "ferl_source_sha256": package_stamp()}
-    previous, earlier_wall = None, 0.0
+    previous, earlier_wall, earlier_cpu = None, 0.0, 0.0
     if resume and checkpoint is not None and checkpoint.is_file():
         previous = load_checkpoint(checkpoint)
         check_compatible(previous, checkpoint, stamp)
         earlier_wall = float(previous.meta.get("wall_seconds", 0.0))
+        earlier_cpu = float(previous.meta.get("cpu_seconds", 0.0))
     load_seconds = load_kernels(agent, env, seed=env_seed, on_compile=on_compile)  # not in the learning time
     if previous is not None:
         restore_checkpoint(previous, agent, env, env_seed)
@@ -170,6 +171,7 @@ def train(
         directory.mkdir(parents=True, exist_ok=True)
     diverged_at = None
     start = last_save = time.perf_counter()
+    cpu_start = time.process_time()  # this process's CPU time: the wall time counts pauses and other work too
 
     def so_far(new):
         return new if previous is None else _concat(previous.records, new)
@@ -179,7 +181,8 @@ def train(
         records_now = so_far(new)
         now = time.perf_counter()
         if checkpoint is not None and now - last_save >= checkpoint_every:
-            meta = dict(stamp, wall_seconds=earlier_wall + now - start)
+            cpu = earlier_cpu + time.process_time() - cpu_start
+            meta = dict(stamp, wall_seconds=earlier_wall + now - start, cpu_seconds=cpu)
             save_checkpoint(checkpoint, agent, env, records_now, meta)
             last_save = now
         if on_progress is not None:
@@ -197,6 +200,7 @@ def train(
     wall = earlier_wall + time.perf_counter() - start
     extra = {
         "wall_seconds": wall,
+        "cpu_seconds": earlier_cpu + time.process_time() - cpu_start,
         "kernel_load_seconds": load_seconds,
         "diverged": diverged_at is not None,
         "diverged_episode": diverged_at,
