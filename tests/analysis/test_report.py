@@ -375,6 +375,30 @@ def test_report_has_a_compute_table_and_optional_notes(sweep, tmp_path):
     write_report(out)  # the module's other tests read the report without notes
 
 
+def test_compute_table_adds_cpu_time_only_where_runs_record_it():
+    from types import SimpleNamespace
+
+    from ferl.analysis.report import compute_table
+
+    def run(method, wall, cpu=None):
+        summary = {"wall_seconds": wall, "total_steps": 1000, "provenance": {"cpu": "AMD EPYC"}}
+        if cpu is not None:
+            summary["cpu_seconds"] = cpu
+        return SimpleNamespace(task="gridworld", method=method, summary=summary)
+
+    old = compute_table([run("ferl", 3600.0), run("nnrl", 1800.0)])
+    assert "CPU time" not in old["headers"]  # reports of runs before cpu_seconds are drawn as they were
+    assert old["rows"][0][2:4] == ["1.00 h", "1,000"]
+    new = compute_table([run("ferl", 7200.0, 1800.0), run("ferl", 3600.0, 1800.0), run("nnrl", 1800.0)])
+    column = new["headers"].index("CPU time")
+    assert new["headers"][column - 1] == "learning time"
+    by_method = {row[1]: row for row in new["rows"]}
+    assert by_method["FERL"][2] == "3.00 h" and by_method["FERL"][column] == "1.00 h"
+    assert by_method["NNRL"][column] == "not recorded"
+    partial = compute_table([run("ferl", 3600.0, 900.0), run("ferl", 3600.0)])
+    assert partial["rows"][0][partial["headers"].index("CPU time")] == "0.25 h (1 of 2 runs)"
+
+
 def test_figure7_table_leaves_diverged_runs_out_of_the_steps_and_counts_them_as_failed(tmp_path):
     for seed in range(3):
         write_robot_run(tmp_path / "runs" / f"robot-scaled-ferl-{seed}", "scaled-ferl", 1, seed)

@@ -144,28 +144,35 @@ def overview_section(runs, problems):
 
 
 def compute_table(runs):
-    """Per task and method: the learning time and steps of the runs, and the CPUs they ran on."""
+    """Per task and method: the learning time and steps of the runs, and the CPUs they ran on; with a CPU
+    time column when runs record ``cpu_seconds`` (runs of older versions do not; wall time counts pauses
+    and the time lost to other work, CPU time does not), so older reports are drawn as they were."""
+    any_cpu = any(r.summary.get("cpu_seconds") is not None for r in runs)
     rows = []
     for task, method in sorted({(r.task, r.method) for r in runs}, key=lambda k: (k[0], method_key(k[1]))):
         members = [r for r in runs if (r.task, r.method) == (task, method)]
         wall = sum(float(r.summary.get("wall_seconds") or 0.0) for r in members)
         steps = sum(int(r.summary.get("total_steps") or 0) for r in members)
         cpus = sorted({str((r.summary.get("provenance") or {}).get("cpu", "not recorded")) for r in members})
-        rows.append(
-            [
-                task,
-                label(method),
-                f"{wall / 3600:.2f} h",
-                f"{steps:,}",
-                f"{steps / wall:,.0f}" if wall > 0 else "-",
-                "; ".join(cpus),
-            ]
-        )
+        row = [task, label(method), f"{wall / 3600:.2f} h"]
+        if any_cpu:
+            row.append(_cpu_time(members))
+        rows.append(row + [f"{steps:,}", f"{steps / wall:,.0f}" if wall > 0 else "-", "; ".join(cpus)])
+    headers = ["task", "method", "learning time"] + (["CPU time"] if any_cpu else [])
     return {
         "caption": "Compute: learning time summed over runs (one core each), steps, CPU",
-        "headers": ["task", "method", "learning time", "steps", "steps/s", "CPU (run.json provenance)"],
+        "headers": headers + ["steps", "steps/s", "CPU (run.json provenance)"],
         "rows": rows,
     }
+
+
+def _cpu_time(members):
+    """The summed ``cpu_seconds`` of the runs that record it, in hours, with how many those are."""
+    recorded = [float(r.summary["cpu_seconds"]) for r in members if r.summary.get("cpu_seconds") is not None]
+    if not recorded:
+        return "not recorded"
+    text = f"{sum(recorded) / 3600:.2f} h"
+    return text if len(recorded) == len(members) else f"{text} ({len(recorded)} of {len(members)} runs)"
 
 
 def notes_section(path):
