@@ -173,6 +173,10 @@ def train(
     start = last_save = time.perf_counter()
     cpu_start = time.process_time()  # this process's CPU time: the wall time counts pauses and other work too
 
+    def clocks():
+        """(wall, CPU) seconds of learning so far, the time before a resume included."""
+        return earlier_wall + time.perf_counter() - start, earlier_cpu + time.process_time() - cpu_start
+
     def so_far(new):
         return new if previous is None else _concat(previous.records, new)
 
@@ -181,8 +185,8 @@ def train(
         records_now = so_far(new)
         now = time.perf_counter()
         if checkpoint is not None and now - last_save >= checkpoint_every:
-            cpu = earlier_cpu + time.process_time() - cpu_start
-            meta = dict(stamp, wall_seconds=earlier_wall + now - start, cpu_seconds=cpu)
+            wall, cpu = clocks()
+            meta = dict(stamp, wall_seconds=wall, cpu_seconds=cpu)
             save_checkpoint(checkpoint, agent, env, records_now, meta)
             last_save = now
         if on_progress is not None:
@@ -197,10 +201,10 @@ def train(
         records = getattr(err, "records", None) or empty_records(task(config.task).record_keys)
         diverged_at = err.episode
     records = results.episode_table(so_far(records))  # as episodes.parquet holds them (robot goals by name)
-    wall = earlier_wall + time.perf_counter() - start
+    wall, cpu = clocks()
     extra = {
         "wall_seconds": wall,
-        "cpu_seconds": earlier_cpu + time.process_time() - cpu_start,
+        "cpu_seconds": cpu,
         "kernel_load_seconds": load_seconds,
         "diverged": diverged_at is not None,
         "diverged_episode": diverged_at,
