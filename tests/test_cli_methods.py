@@ -8,6 +8,7 @@ from typer.testing import CliRunner
 
 from ferl.cli import app
 from ferl.methods import METHODS, PAPER_METHODS
+from ferl.tasks import task
 
 runner = CliRunner()
 NEW_METHODS = [m for m in METHODS if m not in PAPER_METHODS]
@@ -37,7 +38,7 @@ def test_a_new_method_trains_on_the_robot_task_with_its_tauk(tmp_path):
     result = invoke("train", "robot", "--method", "scaled-eerl", "--episodes", "2", "--out", str(tmp_path),
                     "--no-progress")  # fmt: skip
     assert result.exit_code == 0, result.output
-    assert config_of(tmp_path)["config"]["tauk"] == METHODS["scaled-eerl"].robot_tauk == 0.01
+    assert config_of(tmp_path)["config"]["tauk"] == task("robot").default_tauk("scaled-eerl") == 0.01
 
 
 def test_learnable_scale_learns_z_and_records_its_final_value(tmp_path):

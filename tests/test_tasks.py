@@ -46,7 +46,7 @@ def test_the_old_names_of_config_and_train_read_the_table():
     assert config.DEFAULT_EPISODES == {"gridworld": 10_000, "robot": 2_000}
     assert config.ALWAYS_RECORDED == {"gridworld": (), "robot": ("n_goals",)}
     assert config.GRIDWORLD_DEFAULT_TAUK == 0.01
-    assert config.ROBOT_TAUK == {name: m.robot_tauk for name, m in METHODS.items()}
+    assert config.ROBOT_TAUK == {name: tasks.task("robot").default_tauk(name) for name in METHODS}
     assert ENV_IDS == {"gridworld": "ferl/DigitFloor-v0", "robot": "ferl/VisualNavigation-v0"}
     assert runner.ROBOT_RECORD_KEYS == ("goal", "collisions", "start_area")
 
@@ -74,7 +74,7 @@ def test_the_environment_its_step_cap_and_its_compiled_loop(name, cls, cap):
     assert tasks.task_of_env(env.unwrapped) is spec
     assert tasks.task_of_env(env) is None  # wrapped: not the task's class itself
     run_chunk, limit = runner._compiled_loop(env)
-    assert run_chunk is spec.chunk_function() and limit == cap
+    assert run_chunk is tasks.load(spec.loop) and limit == cap
     env.close()
 
 
@@ -86,9 +86,9 @@ def test_env_defaults_are_the_environment_options():
 
 
 def test_a_diverged_run_is_evaluated_without_playing():
-    grid = tasks.task("gridworld").evaluate(None, None, None, {}, diverged=True)
+    grid = tasks.task("gridworld").evaluation_module.evaluate_learning(None, None, None, {}, diverged=True)
     assert grid == ({"success": False, "greedy_optimal_fraction": 0.0}, None)
-    robot = tasks.task("robot").evaluate(None, None, None, {}, diverged=True)
+    robot = tasks.task("robot").evaluation_module.evaluate_learning(None, None, None, {}, diverged=True)
     assert robot == ({"failed_pairs": ["diverged"], "success": False, "policy_success_fraction": 0.0}, None)
 
 
@@ -117,16 +117,16 @@ def test_the_setting_a_study_varies_is_read_from_the_recorded_config():
 
 
 def test_each_task_writes_its_own_lines_of_ferl_evaluate():
-    from ferl.analysis.evaluate import RunEvaluation
+    from ferl.evaluation.policy import RunEvaluation
 
-    grid_eval = RunEvaluation("gridworld", 0.0, {}, True, 0.9875)
-    assert tasks.task("gridworld").evaluation_rows(grid_eval) == [
+    grid_eval = RunEvaluation("gridworld", 0.0, {}, True, 0.9875, n_checked=160)
+    assert tasks.task("gridworld").evaluation_module.evaluation_rows(grid_eval) == [
         ("success (greedy optimal for all 160 images)", "True"),
         ("greedy optimal fraction", "0.988"),
     ]
     pairs = [{"from_centre_reached": True}, {"from_centre_reached": False}, {"from_centre_reached": True}]
     robot_eval = RunEvaluation("robot", 0.1, {}, False, pairs=pairs)
-    assert tasks.task("robot").evaluation_rows(robot_eval) == [
+    assert tasks.task("robot").evaluation_module.evaluation_rows(robot_eval) == [
         ("success (every pair reached from its area centre)", "False"),
         ("pairs reached from the area centres", "2 of 3"),
     ]

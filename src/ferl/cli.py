@@ -1036,9 +1036,9 @@ def animate(
     import gymnasium as gym
 
     from ferl.agents.sarsa import softmax_sample, temperature
-    from ferl.analysis.robot_trajectories import FACING_WALL, start_area_centre
     from ferl.envs.robot_world import CORNERS
     from ferl.envs.visual_navigation import record_episode
+    from ferl.evaluation.robot_paths import FACING_WALL, start_area_centre
     from ferl.experiments import results
     from ferl.experiments.train import load_run
 
@@ -1061,7 +1061,7 @@ def animate(
     except (ValueError, OSError, KeyError) as exc:
         fail(f"{run_dir}: cannot load the run: {exc}")
     approximator = stored.approximator
-    # The end-of-learning softmax policy, as for Figure 8 (see ferl.analysis.robot_trajectories).
+    # The end-of-learning softmax policy, as for Figure 8 (see ferl.evaluation.robot_paths).
     tau = temperature(stored.config.tau0, stored.config.tauk, stored.summary["episodes_done"])
     rng = np.random.default_rng(seed)
 
@@ -1111,7 +1111,7 @@ def evaluate(
 ):
     """Play a learned run's policy without learning: its success criterion, steps to the goal and, for the
     robot, every start area and goal pair."""
-    from ferl.analysis.evaluate import evaluate_run
+    from ferl.analysis.evaluate import evaluate_run, evaluation_rows
     from ferl.experiments import results
 
     if not run_dir.is_dir():
@@ -1127,7 +1127,7 @@ def evaluate(
     rows = [("policy", policy), ("episodes played", str(len(ev.episodes["steps"])))]
     rows.append(("reached the goal", f"{ev.reached_fraction:.1%}" if len(ev.episodes["steps"]) else "-"))
     rows.append(("mean steps to the goal (episodes that reached it)", _fmt_steps(ev.mean_steps_to_goal)))
-    rows += tasks.task(ev.task).evaluation_rows(ev)
+    rows += evaluation_rows(ev)
     for key, value in rows:
         table.add_row(key, value)
     console.print(table)

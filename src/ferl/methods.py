@@ -5,17 +5,21 @@ learner calls through ``ferl.approximators.protocol``) plus the settings a run o
 otherwise. ``ferl train --method``, sweeps, presets, benchmarks and reports all read this table; adding a
 method is its module and one line here.
 
-=============  ===================  ========  ============  ==============  ==========
-method         action values        Z         alpha         robot tauk      source
-=============  ===================  ========  ============  ==============  ==========
-scaled-ferl    -F/Z (free energy)   sqrt(Ns)  0.01 * Z      0.01            the paper
-ferl           -F                   1         0.001         0.002           Sallans & Hinton 2004
-nnrl           sigmoid network      none      0.001         0.002           the paper, eq. 15
-eerl           -<E> (expected)      1         0.001         0.002           Elfwing et al. 2016
-scaled-eerl    -<E>/Z               sqrt(Ns)  0.01 * Z      0.01            (the paper's scaling)
-nnrl-silu      SiLU network         none      0.001         0.002           Elfwing et al. 2018
-nnrl-dsilu     dSiLU network        none      0.001         0.002           Elfwing et al. 2018
-=============  ===================  ========  ============  ==============  ==========
+=============  ===================  ========  ============  ==========================
+method         action values        Z         alpha         source
+=============  ===================  ========  ============  ==========================
+scaled-ferl    -F/Z (free energy)   sqrt(Ns)  0.01 * Z      the paper
+ferl           -F                   1         0.001         Sallans & Hinton 2004
+nnrl           sigmoid network      none      0.001         the paper, eq. 15
+eerl           -<E> (expected)      1         0.001         Elfwing et al. 2016
+scaled-eerl    -<E>/Z               sqrt(Ns)  0.01 * Z      (the paper's scaling)
+nnrl-silu      SiLU network         none      0.001         Elfwing et al. 2018
+nnrl-dsilu     dSiLU network        none      0.001         Elfwing et al. 2018
+=============  ===================  ========  ============  ==========================
+
+A task's settings that differ by method (the robot task's tauk) are the task's (``ferl.tasks``). The
+approximator of a method is named by ``"module:Class"`` and loaded when a method is built, so that this
+table sits at the bottom of ferl's layers with the table of tasks.
 
 The new methods take the settings of the paper's method they are closest to (plain FERL's for ``eerl`` and
 the networks, scaled FERL's for ``scaled-eerl``), so that a comparison changes one thing at a time; the
@@ -26,10 +30,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ferl.approximators.base import ActionValueFunction
-from ferl.approximators.expected_energy import ExpectedEnergyQ
-from ferl.approximators.free_energy import FreeEnergyQ
-from ferl.approximators.neural_net import NeuralNetQ
+from ferl.tasks import load
+
+FREE_ENERGY = "ferl.approximators.free_energy:FreeEnergyQ"
+EXPECTED_ENERGY = "ferl.approximators.expected_energy:ExpectedEnergyQ"
+NEURAL_NET = "ferl.approximators.neural_net:NeuralNetQ"
 
 
 @dataclass(frozen=True)
@@ -38,12 +43,16 @@ class Method:
 
     name: str
     label: str  # for tables and legends
-    approximator: type[ActionValueFunction]
+    approximator_ref: str  # "module:Class" of the action-value function (ferl.approximators)
     options: dict = field(default_factory=dict)  # fixed keyword arguments of the approximator
     default_scale: float | str | None = None  # Z unless given; None: the approximator has no scale
     scaled_alpha: bool = False  # alpha = 0.01 * Z (scaled FERL's rule of Table 1) rather than 0.001
-    robot_tauk: float = 0.002
     summary: str = ""
+
+    @property
+    def approximator(self) -> type:
+        """The class of the method's action-value function."""
+        return load(self.approximator_ref)
 
     @property
     def has_scale(self) -> bool:
@@ -54,7 +63,7 @@ class Method:
         return 0.01 * scale if self.scaled_alpha else 0.001
 
     def make(self, n_inputs, n_actions, n_hidden, *, seed, scale=None, bias_init_std=0.0, weight_init_std,
-             scale_alpha=0.0) -> ActionValueFunction:  # fmt: skip
+             scale_alpha=0.0):  # fmt: skip
         """A fresh approximator of this method; ``scale_alpha > 0`` learns Z, starting at ``scale``."""
         kwargs = dict(self.options, seed=seed, weight_init_std=weight_init_std)
         if not self.has_scale:
@@ -70,18 +79,18 @@ class Method:
 
 
 _TABLE = (
-    Method("scaled-ferl", "scaled FERL", FreeEnergyQ, default_scale="sqrt_inputs", scaled_alpha=True,
-           robot_tauk=0.01, summary="negative free energy / sqrt(N_s) (the paper's method)"),
-    Method("ferl", "FERL", FreeEnergyQ, default_scale=1.0, summary="negative free energy, Z = 1"),
-    Method("nnrl", "NNRL", NeuralNetQ, options={"activation": "sigmoid"},
+    Method("scaled-ferl", "scaled FERL", FREE_ENERGY, default_scale="sqrt_inputs", scaled_alpha=True,
+           summary="negative free energy / sqrt(N_s) (the paper's method)"),
+    Method("ferl", "FERL", FREE_ENERGY, default_scale=1.0, summary="negative free energy, Z = 1"),
+    Method("nnrl", "NNRL", NEURAL_NET, options={"activation": "sigmoid"},
            summary="two-layer network, sigmoid hidden nodes (eq. 15)"),
-    Method("eerl", "EERL", ExpectedEnergyQ, default_scale=1.0,
+    Method("eerl", "EERL", EXPECTED_ENERGY, default_scale=1.0,
            summary="negative expected energy of the RBM, Z = 1 (Elfwing et al. 2016)"),
-    Method("scaled-eerl", "scaled EERL", ExpectedEnergyQ, default_scale="sqrt_inputs", scaled_alpha=True,
-           robot_tauk=0.01, summary="negative expected energy / sqrt(N_s)"),
-    Method("nnrl-silu", "NNRL SiLU", NeuralNetQ, options={"activation": "silu"},
+    Method("scaled-eerl", "scaled EERL", EXPECTED_ENERGY, default_scale="sqrt_inputs", scaled_alpha=True,
+           summary="negative expected energy / sqrt(N_s)"),
+    Method("nnrl-silu", "NNRL SiLU", NEURAL_NET, options={"activation": "silu"},
            summary="two-layer network, SiLU hidden nodes (Elfwing et al. 2018)"),
-    Method("nnrl-dsilu", "NNRL dSiLU", NeuralNetQ, options={"activation": "dsilu"},
+    Method("nnrl-dsilu", "NNRL dSiLU", NEURAL_NET, options={"activation": "dsilu"},
            summary="two-layer network, dSiLU hidden nodes (Elfwing et al. 2018)"),
 )  # fmt: skip
 

@@ -18,12 +18,12 @@ from numba import types
 import ferl  # noqa: F401  (registers the environments)
 from ferl.agents import traces as traces_module
 from ferl.agents.sarsa import SarsaLambda, loop_step
-from ferl.analysis.digit_floor import evaluate_greedy
 from ferl.approximators.free_energy import FreeEnergyQ
 from ferl.approximators.neural_net import NeuralNetQ
 from ferl.compiled import in_dtype_of, jit
 from ferl.engine import run
 from ferl.engine.digit_floor import run_digit_floor
+from ferl.evaluation.digit_floor import evaluate_greedy
 from ferl.experiments.config import resolve_config
 from ferl.experiments.train import make_agent, train
 

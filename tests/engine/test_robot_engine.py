@@ -6,9 +6,9 @@ import pytest
 
 import ferl  # noqa: F401  (registers the environments)
 from ferl.agents import SarsaLambda
-from ferl.analysis.robot_outcome import failed_pairs
 from ferl.approximators import FreeEnergyQ, NeuralNetQ
 from ferl.engine import run
+from ferl.evaluation.visual_navigation import failed_pairs
 from ferl.experiments.config import resolve_config
 from ferl.experiments.train import train
 

@@ -13,8 +13,8 @@ import pytest
 
 from ferl.analysis import figure7
 from ferl.analysis.report import load_runs
-from ferl.analysis.robot_outcome import failed_pairs
 from ferl.envs.robot_world import CORNERS, START_AREAS
+from ferl.evaluation.visual_navigation import failed_pairs
 from ferl.experiments import results
 from ferl.experiments.config import resolve_config
 from ferl.experiments.train import load_run, train

@@ -5,11 +5,11 @@ Runs are grouped by method and goal setting (``config.env_kwargs["n_goals"]``, 4
 its last 100 episodes.
 
 Failed run: the paper's criterion, "failed to learn to navigate to the goal for at least one starting area
-and one goal area", as ``ferl.analysis.robot_outcome`` reads it off the final learning episodes and records it
-in ``run.json`` (``success`` / ``failed_pairs``). Runs written before that field existed fall back to a
-threshold: final-100 mean steps above ``FAIL_FACTOR`` x the median of scaled FERL's runs at the same goal
-setting, capped at half the 2000-step limit (a run that misses one of the 16 start-area/goal pairs adds about
-2000/16 = 125 steps to its mean).
+and one goal area", as ``ferl.evaluation.visual_navigation`` reads it off the final learning episodes and
+records it in ``run.json`` (``success`` / ``failed_pairs``). Runs written before that field existed fall
+back to a threshold: final-100 mean steps above ``FAIL_FACTOR`` x the median of scaled FERL's runs at the
+same goal setting, capped at half the 2000-step limit (a run that misses one of the 16 start-area/goal pairs
+adds about 2000/16 = 125 steps to its mean).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Figure 8 of the robot navigation task: the learned paths of FERL and scaled FERL (section 3.2).
 
 The paths are the ones ``ferl.experiments.train`` records in each robot run's ``trajectories.parquet``
-(:func:`ferl.analysis.robot_trajectories.trajectory_table`): the end-of-learning policy (softmax at the
+(:func:`ferl.evaluation.robot_paths.trajectory_table`): the end-of-learning policy (softmax at the
 run's final temperature, nearly greedy) from the centre of the south starting area to the NE goal (case
 ``S->NE``) and from the centre of the north starting area to the SW goal (``N->SW``), each starting
 facing the outer wall. Per method the first run by seed of the two-goal experiment is shown

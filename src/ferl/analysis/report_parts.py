@@ -19,8 +19,8 @@ import numpy as np
 
 from ferl import methods as methods_
 from ferl import tasks
-from ferl.analysis.curves import block_means
 from ferl.approximators.rbm import DEFAULT_SCALE_ALPHA
+from ferl.experiments.curves import block_means
 
 DPI = 110
 STYLE = {"font.size": 11, "axes.titlesize": 12, "axes.labelsize": 11, "legend.fontsize": 9}

@@ -14,7 +14,7 @@ from ferl.agents.sarsa import DivergedError, SarsaLambda, check_env
 from ferl.checks import episode_count
 from ferl.engine.digit_floor import run_digit_floor
 from ferl.engine.visual_navigation import run_visual_navigation
-from ferl.tasks import TASKS, task_of_env
+from ferl.tasks import TASKS, load, task_of_env
 from ferl.wrappers import neutral_step_limit
 
 RECORD_KEYS = ("episode", "reward", "steps", "tau")
@@ -98,12 +98,12 @@ def _compiled_loop(env):
 
     The loop runs on ``env.unwrapped`` (a paper task itself, not a subclass), below the wrappers, so it is
     used only when every wrapper is one whose effect it reproduces (``ferl.wrappers.NEUTRAL_WRAPPERS``): the
-    step limit is that of the shortest ``TimeLimit``. The loop is the task's (``ferl.tasks.Task.chunk``).
+    step limit is that of the shortest ``TimeLimit``. The loop is the task's (``ferl.tasks.Task.loop``).
     """
     spec = task_of_env(env.unwrapped)
     if spec is None:
         return None, None
-    run_chunk = spec.chunk_function()
+    run_chunk = load(spec.loop)
     neutral, limit = neutral_step_limit(env)
     if not neutral:
         return None, None

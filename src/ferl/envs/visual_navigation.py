@@ -445,3 +445,8 @@ def record_episode(
         "truncated": truncated,
         "path": saved,
     }
+
+
+def observation_size(**options) -> int:
+    """N_s of ``gym.make("ferl/VisualNavigation-v0", **options)``: 738 * (5 + G) + 3 with G goals."""
+    return int(RobotWorldConfig(**options).obs_size)

@@ -131,34 +131,47 @@ def n_inputs_for(task, env_kwargs):
     return tasks_.task(task).n_inputs(env_kwargs)
 
 
-def resolve_config(
-    task: str,
-    method: str,
-    *,
-    episodes: int | None = None,
-    seed: int = 0,
-    tau0: float | None = None,
-    tauk: float | None = None,
-    alpha: float | None = None,
-    gamma: float | None = None,
-    lam: float | None = None,
-    hidden: int | None = None,
-    scale: float | str | None = None,
-    dtype: str = "float64",
-    bias_init_std: float = 0.0,
-    env_kwargs: dict | None = None,
-    weight_init_std: float = PAPER_WEIGHT_INIT_STD,
-    traces: str = "accumulating",
-    scale_alpha: float | None = None,
-) -> RunConfig:
+#: The settings of :func:`resolve_config` and their defaults (``None``: the paper's, module docstring).
+SETTINGS = {
+    "episodes": None,
+    "seed": 0,
+    "tau0": None,
+    "tauk": None,
+    "alpha": None,
+    "gamma": None,
+    "lam": None,
+    "hidden": None,
+    "scale": None,
+    "dtype": "float64",
+    "bias_init_std": 0.0,
+    "env_kwargs": None,
+    "weight_init_std": PAPER_WEIGHT_INIT_STD,
+    "traces": "accumulating",
+    "scale_alpha": None,
+}
+
+
+def resolve_config(task: str, method: str, **settings) -> RunConfig:
     """Fill in the paper's settings for ``task`` and ``method`` and validate every value.
 
-    ``scale`` is a positive number or a rule of ``ferl.approximators.rbm.SCALE_RULES``; the rules are
-    resolved here into the number recorded: ``"learnable"`` records Z's starting value sqrt(N_s) and
-    ``scale_alpha``, its step size (default 0.01; ``scale_alpha > 0`` with a number learns Z from there).
+    ``settings`` are those of :data:`SETTINGS` (the fields of :class:`RunConfig` but ``task`` and
+    ``method``); one left out, or ``None``, takes the paper's value. ``scale`` is a positive number or a
+    rule of ``ferl.approximators.rbm.SCALE_RULES``; the rules are resolved here into the number recorded:
+    ``"learnable"`` records Z's starting value sqrt(N_s) and ``scale_alpha``, its step size (default 0.01;
+    ``scale_alpha > 0`` with a number learns Z from there).
 
-    Raises ``ValueError`` naming the first bad parameter.
+    Raises ``ValueError`` naming the first bad parameter (``TypeError`` for a setting that does not exist).
     """
+    unknown = sorted(set(settings) - set(SETTINGS))
+    if unknown:
+        raise TypeError(f"resolve_config() got unknown setting(s) {unknown}; known: {', '.join(SETTINGS)}")
+    given = {**SETTINGS, **settings}
+    episodes, seed, tau0, tauk, alpha, gamma, lam, hidden, scale = (
+        given[k] for k in ("episodes", "seed", "tau0", "tauk", "alpha", "gamma", "lam", "hidden", "scale")
+    )
+    dtype, bias_init_std, env_kwargs, weight_init_std, traces, scale_alpha = (
+        given[k] for k in ("dtype", "bias_init_std", "env_kwargs", "weight_init_std", "traces", "scale_alpha")
+    )
     task_spec = tasks_.task(task)
     spec = methods_.method(method)
     if dtype not in DTYPES:

@@ -14,7 +14,6 @@ import numpy as np
 
 import ferl
 from ferl.agents.sarsa import DivergedError, SarsaLambda
-from ferl.analysis.curves import plot_learning_curve
 from ferl.atomic import atomic_path
 from ferl.compiled import package_stamp
 from ferl.engine import load_kernels
@@ -23,6 +22,7 @@ from ferl.engine.checkpoint import check_compatible, load_checkpoint, restore_ch
 from ferl.engine.runner import empty_records
 from ferl.experiments import results
 from ferl.experiments.config import RunConfig, derive_seeds
+from ferl.experiments.curves import plot_learning_curve
 from ferl.experiments.provenance import provenance
 from ferl.methods import method
 from ferl.tasks import TASKS, task
@@ -39,7 +39,7 @@ class RunResult:
     summary: dict
     approximator: object
     env: object
-    trajectories: dict | None = None  # robot task: the Figure 8 paths (ferl.analysis.robot_trajectories)
+    trajectories: dict | None = None  # robot task: the Figure 8 paths (ferl.evaluation.robot_paths)
 
 
 def make_env(config: RunConfig, **extra):
@@ -216,7 +216,9 @@ def train(
         extra["final_scale"] = agent.approximator.scale  # the learned Z at the end (ferl.approximators.rbm)
     if on_evaluate is not None:
         on_evaluate()
-    evaluation = task(config.task).evaluate(agent.approximator, env, agent, records, diverged_at is not None)
+    evaluation = task(config.task).evaluation_module.evaluate_learning(
+        agent.approximator, env, agent, records, diverged_at is not None
+    )
     extra.update(evaluation.summary)
     trajectories = evaluation.trajectories
     summary = summarize(config, records, extra)

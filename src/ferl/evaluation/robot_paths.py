@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from ferl import tasks
 from ferl.agents.sarsa import softmax_sample
 from ferl.envs.robot_world import CORNERS, START_AREAS
 
@@ -26,6 +27,12 @@ from ferl.envs.robot_world import CORNERS, START_AREAS
 FIGURE8_CASES = (("S", "NE", -math.pi / 2), ("N", "SW", math.pi / 2))
 #: Heading that faces the outer wall from each starting area.
 FACING_WALL = {"S": -math.pi / 2, "N": math.pi / 2, "E": 0.0, "W": -math.pi}
+
+
+def step_cap(env) -> int:
+    """The step cap of the task's episodes (``ferl.tasks.Task.max_steps``), whatever ``TimeLimit`` the
+    evaluated ``env`` has: a path stops where a learning episode would."""
+    return tasks.task_of_env(env.unwrapped).max_steps
 
 
 def start_area_centre(world, area):
@@ -45,7 +52,7 @@ def evaluation_cases(world):
     return cases
 
 
-def policy_trajectory(approximator, env, pose, goal, *, tau=0.0, seed=None, max_steps=2000):
+def policy_trajectory(approximator, env, pose, goal, *, tau=0.0, seed=None, max_steps=None):
     """Run the learned policy (softmax at ``tau``; greedy at 0) from ``pose`` to ``goal``.
 
     Returns per-step arrays ``x``, ``y``, ``heading`` (the pose before each step, then the final pose as the
@@ -53,6 +60,7 @@ def policy_trajectory(approximator, env, pose, goal, *, tau=0.0, seed=None, max_
     ``seed`` seeds both the environment (wheel noise) and the action draws.
     """
     base = env.unwrapped
+    max_steps = step_cap(env) if max_steps is None else max_steps
     rng = np.random.default_rng(seed)
     obs, _ = base.reset(seed=seed, options={"pose": pose, "goal": goal})
     xs, ys, hs, actions, hidden = [], [], [], [], []
@@ -84,7 +92,7 @@ def policy_trajectory(approximator, env, pose, goal, *, tau=0.0, seed=None, max_
     }
 
 
-def policy_success(approximator, env, *, tau=0.0, seed=0, max_steps=2000):
+def policy_success(approximator, env, *, tau=0.0, seed=0, max_steps=None):
     """Share of (starting area, goal) pairs the learned policy solves from the area's centre, facing the
     outer wall, within ``max_steps``: the paper counts a run as failed when the robot cannot reach the goal
     "for at least one starting area and one goal area" (section 3.2)."""
@@ -101,7 +109,7 @@ def policy_success(approximator, env, *, tau=0.0, seed=0, max_steps=2000):
     return float(np.mean(solved))
 
 
-def trajectory_table(approximator, env, *, tau=0.0, seed=0, max_steps=2000):
+def trajectory_table(approximator, env, *, tau=0.0, seed=0, max_steps=None):
     """All evaluation cases of :func:`evaluation_cases` as one flat table (dict of equal-length arrays)."""
     columns: dict[str, list] = {"case": [], "step": [], "x": [], "y": [], "heading": [], "action": []}
     hidden_cols: list[list] = [[] for _ in range(approximator.n_hidden)]
