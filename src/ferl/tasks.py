@@ -92,6 +92,10 @@ class Task:
     #: Whether a run's reward per episode reaches 1 when it has learned, so that "episodes to average
     #: reward 0.95" measures learning speed (the digit floor's goal reward; the robot's reward is not so).
     reward_reaches_one: bool = False
+    #: The report's sections that compare the task's runs with the paper: ``"module:function"`` of
+    #: ``ferl.analysis``, each ``f(runs, figure_dir) -> section``, in the report's order; and their figures.
+    paper_sections: tuple[str, ...] = ()
+    paper_figures: str = ""
 
     @property
     def env_class(self) -> type:
@@ -159,6 +163,9 @@ _TABLE = (
                        show_default="$FERL_MNIST, else the first 1000 MNIST training images of ferl"),
         ),
         title="digit floor", summary="The digit floor gridworld (section 2.4)", reward_reaches_one=True,
+        paper_sections=("ferl.analysis.figure4:figure4_section", "ferl.analysis.figure4:success_section",
+                        "ferl.analysis.figure5:figure5_section", "ferl.analysis.figure6:figure6_section"),
+        paper_figures="Figures 4-6",
     ),
     Task(
         "robot", "ferl/VisualNavigation-v0", "ferl.envs.visual_navigation:VisualNavigationEnv",
@@ -177,6 +184,9 @@ _TABLE = (
         ),
         title="robot navigation", summary="The robot visual navigation task (section 2.5) with G goals",
         setting_headers=("goals",), curve_column="steps", curve_label="steps to goal", curve_log_scale=True,
+        paper_sections=("ferl.analysis.figure7:figure7_section", "ferl.analysis.figure8:figure8_section",
+                        "ferl.analysis.figure9:figure9_section"),
+        paper_figures="Figures 7-9",
     ),
 )  # fmt: skip
 

@@ -84,7 +84,7 @@ def _best_and_mean(rates, method):
     return best, [s for s, r in per.items() if r == best], float(np.mean(list(per.values()))), per
 
 
-def success_section(runs):
+def success_section(runs, figure_dir=None):
     title = "Success rates (section 3.1)"
     rates = success_rates(runs)
     if not rates:

@@ -19,14 +19,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ferl import tasks
-from ferl.analysis import extended, figure4, figure5, figure6, figure7, figure8, figure9
+from ferl.analysis import extended
 from ferl.analysis import paper_values as pv
 from ferl.analysis.report_parts import (
-    grid_runs,
     is_paper_setting,
     label,
     method_key,
-    robot_runs,
     section,
 )
 from ferl.experiments import results
@@ -117,7 +115,8 @@ def overview_section(runs, problems):
         "headers": ["task", "method", "runs", "schedules / goal settings", "episodes per run", "diverged"],
         "rows": rows,
     }
-    sources = sorted({str(r.summary.get("data_source", "?")) for r in runs if r.task == "gridworld"})
+    from_data = {t.name for t in tasks.TASKS.values() if hasattr(t.env_class, "data_source")}  # not simulated
+    sources = sorted({str(r.summary.get("data_source", "?")) for r in runs if r.task in from_data})
     versions = sorted({str(r.summary.get("ferl_version", "?")) for r in runs})
     code = sorted({str(r.summary.get("ferl_source_sha256", "not recorded"))[:12] for r in runs})
     text = [
@@ -133,9 +132,11 @@ def overview_section(runs, problems):
             f"{others} runs at other hidden nodes K or scale Z than their method's own: in the scale study "
             "section only."
         )
-    if not grid_runs(runs) or not robot_runs(runs):
-        shown = "robot navigation (Figures 7-9)" if not grid_runs(runs) else "digit floor (Figures 4-6)"
-        text.append(f"Only the {shown} sections: the other task has no runs here.")
+    with_runs = [t for t in tasks.TASKS.values() if t.paper_sections and any(r.task == t.name for r in runs)]
+    without = [t.title for t in tasks.TASKS.values() if t.paper_sections and t not in with_runs]
+    if with_runs and without:
+        shown = " and ".join(f"{t.title} ({t.paper_figures})" for t in with_runs)
+        text.append(f"Only the {shown} sections: {', '.join(without)} has no runs here.")
     text.append(
         f"The paper has {pv.GRID_RUNS.value} gridworld runs per method and schedule (3 x 9 schedules) "
         f"and {pv.ROBOT_RUNS.value} robot runs per method and goal setting."
@@ -197,19 +198,9 @@ def build_sections(runs, figure_dir=None):
     everything = runs
     runs = [r for r in everything if is_paper_setting(r)]
     sections = []
-    if grid_runs(runs):
-        sections += [
-            figure4.figure4_section(runs, figure_dir),
-            figure4.success_section(runs),
-            figure5.figure5_section(runs, figure_dir),
-            figure6.figure6_section(runs, figure_dir),
-        ]
-    if robot_runs(runs):
-        sections += [
-            figure7.figure7_section(runs, figure_dir),
-            figure8.figure8_section(runs, figure_dir),
-            figure9.figure9_section(runs, figure_dir),
-        ]
+    for spec in tasks.TASKS.values():  # the paper's sections of each task with runs (Task.paper_sections)
+        if any(r.task == spec.name for r in runs):
+            sections += [tasks.load(ref)(runs, figure_dir) for ref in spec.paper_sections]
     for task in tasks.TASKS:
         if extended.has_new_methods([r for r in runs if r.task == task]):
             sections.append(extended.extended_section(runs, figure_dir, task))

@@ -101,7 +101,7 @@ def _compiled_loop(env):
     step limit is that of the shortest ``TimeLimit``. The loop is the task's (``ferl.tasks.Task.loop``).
     """
     spec = task_of_env(env.unwrapped)
-    if spec is None:
+    if spec is None or not spec.loop:
         return None, None
     run_chunk = load(spec.loop)
     neutral, limit = neutral_step_limit(env)
