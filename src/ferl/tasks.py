@@ -194,12 +194,21 @@ TASKS: dict[str, Task] = {t.name: t for t in _TABLE}
 
 
 def register(spec: Task) -> Task:
-    """Add ``spec`` to the table (a task of one's own: ARCHITECTURE.md); ``ValueError`` if the name is
-    taken by another task."""
+    """Add ``spec`` to the table (a task of one's own: ARCHITECTURE.md) and its environment to Gymnasium's
+    registry; ``ValueError`` if the name is taken by another task."""
     if TASKS.get(spec.name, spec) != spec:
         raise ValueError(f"a task named {spec.name!r} is in the table already")
     TASKS[spec.name] = spec
+    register_env(spec)
     return spec
+
+
+def register_env(spec: Task) -> None:
+    """Register the environment of ``spec`` with Gymnasium under its id and step cap (idempotent)."""
+    import gymnasium as gym
+
+    if spec.env_id not in gym.registry:
+        gym.register(id=spec.env_id, entry_point=spec.entry_point, max_episode_steps=spec.max_steps)
 
 
 def task(name: str) -> Task:
