@@ -221,3 +221,28 @@ def _generator_from(handle):
     if isinstance(handle, types.NumPyRandomGeneratorType):
         return lambda handle: handle
     return lambda handle: _generator_at(handle)
+
+
+# Element-wise kernels for the small dense arrays (a method's head parameters and their traces), written
+# out per rank: a reshape to 1-d costs a call. The learner decays and clears the flat trace buffers
+# (``ferl.agents.traces``); a method adds its traces to its parameters (``ferl.approximators``).
+@kernel(inline="always")
+def axpy1(y, a, x):
+    """y <- y + a*x for 1-d arrays, in place."""
+    for n in range(y.shape[0]):
+        y[n] += a * x[n]
+
+
+@kernel(inline="always")
+def axpy2(y, a, x):
+    """y <- y + a*x for 2-d arrays, in place."""
+    for m in range(y.shape[0]):
+        for n in range(y.shape[1]):
+            y[m, n] += a * x[m, n]
+
+
+@kernel(inline="always")
+def scale1(y, a):
+    """y <- a*y for a 1-d array, in place."""
+    for n in range(y.shape[0]):
+        y[n] *= a

@@ -301,7 +301,7 @@ def test_traces_are_clean_between_episodes(make_toy_env):
     agent = SarsaLambda(toy_approx("fe_scaled"), alpha=0.2, seed=0, **HYPER)
     agent.learn(make_toy_env(), 3, seed=0)
     tr = agent.traces
-    for arr in (tr.E_w, tr.E_bs, tr.E_head, tr.E_ba, tr.E_bh):
+    for arr in (tr.layer[:, tr.width :], tr.head, tr.head_f64):  # every lazy and dense trace
         np.testing.assert_array_equal(arr, 0.0)
     np.testing.assert_array_equal(tr.scalars, [1.0, 0.0])
     assert tr.n_touched[0] == 0 and not tr.touched.any()

@@ -39,8 +39,10 @@ def test_float32_arrays_and_specialised_kernels(method):
     agent.learn(env, 1)  # ... and the Python loop, whose step (loop_step) calls sarsa_step
     for name, value in agent.approximator.params.items():
         assert value.dtype == np.float32, name
-    for name in ("layer", "E_w", "E_bs", "E_head", "E_ba", "E_bh", "sums", "step"):
+    for name in ("layer", "E_w", "head", "sums", "step"):
         assert getattr(agent.traces, name).dtype == np.float32, name
+    for name, trace in agent.approximator.live_head_traces().views.items():  # views of traces.head
+        assert trace.dtype == (np.float64 if name == "scale" else np.float32), name
     for scratch in (agent._work, agent._q, agent.traces.fwd, agent.traces.scalars):
         assert scratch.dtype == np.float64  # the exponentials and the TD error
     # loop_step, not sarsa_step: a loop_step loaded from Numba's cache never compiles sarsa_step on its own
@@ -69,7 +71,7 @@ def test_float32_fold_runs_in_float32_arithmetic(reset):
     """W += beta * E_hat and E_hat *= c with beta and c rounded to float32 first: the same numbers as numpy's
     float32 arithmetic, not float64 products rounded afterwards (which differ in some of these elements)."""
     rng = np.random.default_rng(0)
-    tr = traces_module.make_traces(FreeEnergyQ(300, 4, 20, seed=0).astype(np.float32).params)
+    tr = traces_module.make_traces(FreeEnergyQ(300, 4, 20, seed=0).astype(np.float32))
     M = tr.width
     tr.layer[:, M:] = rng.normal(size=(300, M)).astype(np.float32) * 37.0
     rows = np.arange(0, 300, 2)

@@ -45,10 +45,8 @@ class ImageTraces(NamedTuple):
     docstring."""
 
     layer: np.ndarray
-    E_head: np.ndarray
-    E_ba: np.ndarray
-    E_bh: np.ndarray
-    E_scale: np.ndarray
+    head: np.ndarray
+    head_f64: np.ndarray
     scalars: np.ndarray
     touched: np.ndarray
     touched_rows: np.ndarray

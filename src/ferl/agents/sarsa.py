@@ -140,7 +140,7 @@ def sarsa_step(m, tr, action, reward, terminal, nidx, nval, nnnz, gamma, lam, al
     else:
         tr_.decay(tr, gamma * lam)
     tr_.add_input_gradient(tr, idx, val, nnz)
-    protocol.add_head_gradient(m, tr, action, g, q_sa)
+    protocol.add_head_gradient(m, action, g, q_sa, tr_.is_replacing(tr))
     # a_{t+1} from the softmax policy, and the TD error (eq. 2 / 8).
     next_action = -1
     q_next = 0.0
@@ -156,7 +156,8 @@ def sarsa_step(m, tr, action, reward, terminal, nidx, nval, nnnz, gamma, lam, al
     if not math.isfinite(delta):
         return -1, delta
     # theta_{t+1} = theta_t + alpha * delta_t * e_t  (eq. 1 / 7).
-    protocol.apply_update(m, tr, alpha * delta, delta)
+    tr_.apply_update(tr, alpha * delta)
+    protocol.apply_update(m, alpha * delta, delta)
     if terminal:
         tr.fwd_info[0] = 0.0
     else:  # s_{t+1} becomes s_t, its pre-activations under theta_{t+1}: same row sums, new beta (and biases)
@@ -316,7 +317,7 @@ class SarsaLambda:
         self.rng = np.random.default_rng(seed)
         self.episodes_done = 0
         # W and b_state become views of traces.layer; a bad trace type is refused before that
-        self.traces = tr_.make_traces(approximator.params, traces)
+        self.traces = tr_.make_traces(approximator, traces)
         self.trace_type = traces
         # float64 scratch even for float32 parameters: the exponentials and the TD error are float64
         self._work = np.zeros((2, approximator.n_hidden))

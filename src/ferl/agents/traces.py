@@ -1,7 +1,7 @@
 """Eligibility traces of Sarsa(lambda) (eq. 3 and 9) in a lazy form whose cost grows with the active inputs.
 
 The state is binary and sparse (about 104 of the digit floor's 784 pixels are on), so the gradient of Q with
-respect to the input weights ``W`` (and the state biases ``b_state``) is nonzero only in the active rows. The
+respect to the input weights ``W`` (and any other per-input parameter) is nonzero only in the active rows. The
 dense recursion ``e <- gamma*lambda*e + g`` followed by ``W <- W + alpha*delta*e`` would still touch every row
 of ``W`` at every step. Instead the learner keeps
 
@@ -12,17 +12,23 @@ of ``W`` at every step. Instead the learner keeps
 Adding a gradient row g_i adds ``g_i / c`` to ``E_hat[i]`` and subtracts ``beta * g_i / c`` from ``W[i]`` so
 that W_true is unchanged. When c falls below ``FOLD_BELOW`` (and at the end of every episode),
 ``beta * E_hat`` is folded into ``W`` for the rows touched since the episode began, ``E_hat`` is rescaled
-by c, and c, beta go back to 1, 0. Between episodes ``W`` is exactly W_true. The small parameters (action
-weights, hidden biases) keep ordinary dense traces. The tests check this against the dense recursion to 1e-10.
+by c, and c, beta go back to 1, 0. Between episodes ``W`` is exactly W_true. The tests check this against the
+dense recursion to 1e-10.
 
-**Memory layout.** The stored weights and their lazy traces sit side by side in one array, the *input
-layer* ``Traces.layer`` of shape (N_s, 2M): row i is ``[W[i], b_state[i] | E_hat[i], E_bs[i]]`` for the
-free energy (M = K + 1: the state bias is one more column, with gradient s_i / Z) and ``[W[i] | E_hat[i]]``
-for the neural net (M = K); in float32 an odd M gets one more, always zero, column per half so that each
-row starts on a 16-byte boundary. Every per-row operation of a step is then one loop over 2M contiguous
-numbers: the forward pass adds the row to a (2M,) sum, the gradient adds a (2M,) vector to it. That is
-faster than separate arrays, whose 20-wide loops spend much of their time in loop set-up and remainders
-(benchmarks/README.md). The approximator's ``W`` and ``b_state`` become views of the layer
+The other parameters, the method's *head* (the RBM's U, b_a, b_k and a learned Z; the net's V), keep
+ordinary dense traces, which the method owns: its kernel model carries them as views of two flat buffers
+(``ferl.approximators.base.HeadTraces``), and its kernels add its gradient to them and its update from them
+(``ferl.approximators.protocol``). The learner holds the buffers (``Traces.head``, ``Traces.head_f64``) and
+only decays and clears them, whatever is in them.
+
+**Memory layout.** The stored input parameters and their lazy traces sit side by side in one array, the
+*input layer* ``Traces.layer`` of shape (N_s, 2M): row i is ``[W[i], p[i] | E_hat[i], E_p[i]]`` where p are
+the method's other per-input columns (``ActionValueFunction.input_params``: the RBM's state biases b_i,
+M = K + 1; none for the net, M = K); in float32 an odd M gets one more, always zero, column per half so
+that each row starts on a 16-byte boundary. Every per-row operation of a step is then one loop over 2M
+contiguous numbers: the forward pass adds the row to a (2M,) sum, the gradient adds a (2M,) vector to it.
+That is faster than separate arrays, whose 20-wide loops spend much of their time in loop set-up and
+remainders (benchmarks/README.md). The approximator's input parameters become views of the layer
 (:func:`make_traces`), so they are the learner's parameters, exact between episodes.
 
 The row arithmetic (the sums of :func:`input_sums`, the row changes of :func:`add_input_gradient`, the
@@ -47,20 +53,11 @@ i.e. whose gradient is not identically zero there::
     e_j <- dQ_t(s_t, a_t)/dtheta_j     if theta_j's input node is on
     e_j <- gamma*lambda*e_j            otherwise
 
-For the free energy (eq. 10) these are the rows W_i., b_i of the active state nodes (s_i != 0; their
-gradient is s_i h_k / Z and s_i / Z), the row U_a., b_a of the taken action (a_j = 1), and the hidden
-biases b_k, whose input is the constant bias node (value 1, section 2.2), which is on at every step; for
-the net (eq. 15), the rows W_i. of the active state nodes and the column V_.a of the taken action. The
-small parameters are replaced too, rather than kept accumulating, so that one rule covers every parameter
-with no exception: the bias node is the extreme case of the revisits that Singh & Sutton's argument is
-about (a feature on at every step, whose accumulating trace grows to 1/(1 - gamma*lambda), 4.3 times its
-gradient at gamma*lambda = 0.768); under the rule the hidden biases keep only the current gradient (a
-one-step trace for 20 of the 16,568 parameters of the digit floor's RBM).
-
-In the lazy layer, replacing the trace of an active row is: fold that row (W[i] += beta*E_hat[i],
-E_hat[i] = 0), then add the gradient as an accumulating trace would. The kernels tell the two classes apart
-at compile time (:func:`is_replacing`), so each class gets its own machine code and that of accumulating
-traces has no test of the trace type in it.
+In the input layer these are the rows of the active state nodes (s_i != 0): replacing such a row's trace
+is folding the row (W[i] += beta*E_hat[i], E_hat[i] = 0), then adding the gradient as an accumulating trace
+would. Which head parameters have their input node on is the method's to say (its ``add_head_gradient``,
+to which the learner passes :func:`is_replacing`). The kernels tell the two classes apart at compile time,
+so each gets its own machine code and that of accumulating traces has no test of the trace type in it.
 
 **Other forms of the same traces.** The learner reaches the input layer only through :func:`input_sums`,
 :func:`add_input_gradient`, :func:`fold`, :func:`state_sums`, :func:`remember` and :func:`declare`, which
@@ -78,7 +75,7 @@ from typing import NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from ferl.compiled import in_dtype_of, kernel
+from ferl.compiled import in_dtype_of, kernel, scale1
 
 #: The trace types of ``SarsaLambda(traces=...)``: the paper's (eq. 3/9), and Singh & Sutton's (1996).
 TRACE_TYPES = ("accumulating", "replacing")
@@ -92,11 +89,9 @@ FOLD_BELOW = 1e-3
 class Traces(NamedTuple):
     """Trace arrays for one learner; shapes follow the approximator's parameters."""
 
-    layer: np.ndarray  # (N_s, 2M): stored input weights (and state biases) | their lazy traces E_hat
-    E_head: np.ndarray  # dense trace of U (N_a, K) or of V (K, N_a)
-    E_ba: np.ndarray  # (N_a,) dense trace of b_action, or (0,)
-    E_bh: np.ndarray  # (K,) dense trace of b_hidden, or (0,)
-    E_scale: np.ndarray  # (1,) trace of a learned scale Z (``ferl.approximators.rbm``); unused otherwise
+    layer: np.ndarray  # (N_s, 2M): stored input weights (and other input columns) | their lazy traces E_hat
+    head: np.ndarray  # flat dense traces of the head parameters, in their dtype (laid out by the method)
+    head_f64: np.ndarray  # flat float64 dense traces of a method's own state (a learned Z), or (0,)
     scalars: np.ndarray  # float64 [c, beta]
     touched: np.ndarray  # bool (N_s,): row has a nonzero E_hat this episode
     touched_rows: np.ndarray  # int64 (N_s + 1,): the touched rows, first n_touched[0] of them
@@ -119,13 +114,6 @@ class Traces(NamedTuple):
         """The lazy trace E_hat of the input weights W, (N_s, K) (a view)."""
         return self.layer[:, self.width : self.width + self.fwd.shape[0]]
 
-    @property
-    def E_bs(self):
-        """The lazy trace of the state biases, (N_s,) (a view), or (0,) for the neural net."""
-        if self.E_ba.shape[0] == 0:  # the net has no action or state biases
-            return np.zeros(0, dtype=self.layer.dtype)
-        return self.layer[:, self.width + self.fwd.shape[0]]
-
 
 class ReplacingTraces(Traces):
     """:class:`Traces` whose learner replaces the traces of active parameters (module docstring)."""
@@ -144,40 +132,37 @@ def _is_replacing(tr):
     return lambda tr: flag
 
 
-def make_traces(params: dict[str, np.ndarray], traces: str = "accumulating") -> Traces:
-    """Zero traces for a parameter dict of :class:`FreeEnergyQ` or :class:`NeuralNetQ`: :class:`Traces`
-    for ``traces="accumulating"`` (eq. 3/9), :class:`ReplacingTraces` for ``"replacing"``.
+def make_traces(approximator, traces: str = "accumulating") -> Traces:
+    """Zero traces for an ``ActionValueFunction``: :class:`Traces` for ``traces="accumulating"`` (eq. 3/9),
+    :class:`ReplacingTraces` for ``"replacing"``.
 
-    Moves ``params["W"]`` (and ``params["b_state"]``) into the new input layer and replaces them in ``params``
-    by views of it, so the approximator and the learner share one copy of the weights. Arrays taken from
-    ``params`` before this call are no longer the live ones.
+    Moves the approximator's input parameters (``approximator.input_params``: the weights (N_s, K), then
+    (N_s,) columns) into the new input layer and replaces them in its ``params`` by views of it, so the
+    approximator and the learner share one copy of them; takes fresh head traces from it
+    (``new_head_traces``), whose buffers the learner decays and clears. Arrays taken from ``params`` (or
+    kernel models made) before this call are no longer the live ones.
     """
     if traces not in TRACE_TYPES:
         raise ValueError(f"traces must be one of {', '.join(TRACE_TYPES)}, got {traces!r}")
-    W = params["W"]
+    params = approximator.params
+    weights, *columns = approximator.input_params
+    W = params[weights]
     n_inputs, K = W.shape
-    has_bias = "b_state" in params
-    M = K + 1 if has_bias else K
+    M = K + len(columns)
     if (2 * M * W.dtype.itemsize) % 16:  # float32 with M odd: one zero column per half keeps rows
         M += 1  # 16-byte aligned, which makes the row loops about a quarter faster
     layer = np.zeros((n_inputs, 2 * M), dtype=W.dtype)
     layer[:, :K] = W
-    params["W"] = layer[:, :K]
-    if has_bias:
-        layer[:, K] = params["b_state"]
-        params["b_state"] = layer[:, K]
-    head = params["U"] if "U" in params else params["V"]
-
-    def zeros_like(name):
-        return np.zeros_like(params[name]) if name in params else np.zeros(0, dtype=W.dtype)
-
+    params[weights] = layer[:, :K]
+    for j, name in enumerate(columns, start=K):
+        layer[:, j] = params[name]
+        params[name] = layer[:, j]
+    head = approximator.new_head_traces()
     cls = ReplacingTraces if traces == "replacing" else Traces
     return cls(
         layer=layer,
-        E_head=np.zeros_like(head),
-        E_ba=zeros_like("b_action"),
-        E_bh=zeros_like("b_hidden"),
-        E_scale=np.zeros(1),
+        head=head.flat,
+        head_f64=head.flat_f64,
         scalars=np.array([1.0, 0.0]),
         touched=np.zeros(n_inputs, dtype=np.bool_),
         touched_rows=np.zeros(n_inputs + 1, dtype=np.int64),  # one spare entry for _touch_rows
@@ -192,69 +177,25 @@ def make_traces(params: dict[str, np.ndarray], traces: str = "accumulating") -> 
     )
 
 
-def head_traces(params: dict[str, np.ndarray]) -> Traces:
-    """Zero float64 traces of the head parameters of ``params`` (U or V, b_action, b_hidden, a learned Z) with
-    an empty input layer: what ``add_head_gradient`` writes, for the approximators' Python ``gradient``
-    without a copy of the input weights. ``params`` is not changed."""
-    head = {k: np.zeros(np.shape(v)) for k, v in params.items() if k not in ("W", "b_state")}
-    head["W"] = np.zeros((0, np.shape(params["W"])[1]))
-    if "b_state" in params:
-        head["b_state"] = np.zeros(0)
-    return make_traces(head)
-
-
 @kernel(inline="always")
 def _row(i):
     """A row index as unsigned: Numba then skips the wrap-around code of negative indices."""
     return np.uint64(i)
 
 
-# Element-wise helpers for the small dense traces, written out per rank: a reshape to 1-d costs a call.
-@kernel(inline="always")
-def _axpy1(y, a, x):
-    """y <- y + a*x for 1-d arrays, in place."""
-    for n in range(y.shape[0]):
-        y[n] += a * x[n]
-
-
-@kernel(inline="always")
-def _axpy2(y, a, x):
-    """y <- y + a*x for 2-d arrays, in place."""
-    for m in range(y.shape[0]):
-        for n in range(y.shape[1]):
-            y[m, n] += a * x[m, n]
-
-
-@kernel(inline="always")
-def _scale1(y, a):
-    """y <- a*y for a 1-d array, in place."""
-    for n in range(y.shape[0]):
-        y[n] *= a
-
-
-@kernel(inline="always")
-def _scale2(y, a):
-    """y <- a*y for a 2-d array, in place."""
-    for m in range(y.shape[0]):
-        for n in range(y.shape[1]):
-            y[m, n] *= a
-
-
 @kernel(inline="always")
 def decay(tr, gamma_lambda):
-    """e <- gamma*lambda*e (first half of eq. 3/9)."""
+    """e <- gamma*lambda*e (first half of eq. 3/9): c for the input layer, every dense head trace."""
     tr.scalars[0] *= gamma_lambda
-    _scale2(tr.E_head, gamma_lambda)
-    _scale1(tr.E_ba, gamma_lambda)
-    _scale1(tr.E_bh, gamma_lambda)
-    tr.E_scale[0] *= gamma_lambda
+    scale1(tr.head, gamma_lambda)
+    scale1(tr.head_f64, gamma_lambda)
 
 
 @kernel(inline="always")
 def row_input_sums(tr, idx, val, nnz):
     """Row sums of the input layer over the sparse state ``(idx, val)[:nnz]``, into ``tr.sums`` (2M,).
 
-    ``sums[:M]`` gets ``sum_i s_i [W[i], b_state[i]]`` and ``sums[M:]`` ``sum_i s_i [E_hat[i], E_bs[i]]``; the
+    ``sums[:M]`` gets ``sum_i s_i [W[i], p[i]]`` and ``sums[M:]`` ``sum_i s_i [E_hat[i], E_p[i]]``; the
     true pre-activation under any beta is ``sums[k] + beta * sums[M + k]``. Rows not touched this episode
     have E_hat = 0 and add nothing to the second half (reading it costs less than a test per row).
 
@@ -298,7 +239,7 @@ def add_binary_rows(sums, layer, idx, n_rows, n_columns):
 @kernel(inline="always")
 def row_add_input_gradient(tr, idx, val, nnz):
     """e <- e + g for the input layer, where g_i = s_i * grad and ``grad = tr.step[M:]`` (M numbers: the
-    gradient factors of W[i], and of b_state[i] for the free energy).
+    gradient factors of a layer row, the method's ``grad_in``).
 
     Only the active rows are touched; their stored weights are shifted so that W + beta*E_hat is unchanged.
     ``tr.step`` is overwritten with ``[-beta * grad / c | grad / c]``, the change of a binary input's row.
@@ -388,12 +329,10 @@ def _replace_input_rows(tr, idx, val, nnz, beta):
 
 
 @kernel(inline="always")
-def apply_update(head, b_action, b_hidden, tr, alpha_delta):
-    """theta <- theta + alpha*delta*e (eq. 1/7): one scalar for the lazy layer, dense for the rest."""
+def apply_update(tr, alpha_delta):
+    """theta <- theta + alpha*delta*e (eq. 1/7) for the input layer: beta += alpha*delta*c, one scalar (the
+    method updates its head parameters, ``protocol.apply_update``)."""
     tr.scalars[1] += alpha_delta * tr.scalars[0]
-    _axpy2(head, alpha_delta, tr.E_head)
-    _axpy1(b_action, alpha_delta, tr.E_ba)
-    _axpy1(b_hidden, alpha_delta, tr.E_bh)
 
 
 @kernel(inline="always")
@@ -425,12 +364,10 @@ def row_fold(tr, reset):
 
 @kernel(inline="always")
 def clear_small_traces(tr):
-    """Zero the dense traces (the head, the action and hidden biases, a learned Z) and drop the cached
-    forward pass: what every fold with ``reset`` does besides clearing the input layer's traces."""
-    _scale2(tr.E_head, 0.0)
-    _scale1(tr.E_ba, 0.0)
-    _scale1(tr.E_bh, 0.0)
-    tr.E_scale[0] = 0.0
+    """Zero the dense head traces and drop the cached forward pass: what every fold with ``reset`` does
+    besides clearing the input layer's traces."""
+    scale1(tr.head, 0.0)
+    scale1(tr.head_f64, 0.0)
     tr.fwd_info[0] = 0.0
 
 

@@ -1,4 +1,5 @@
-"""What every action-value function of ferl shares: argument checks, sparse states, saving and loading."""
+"""What every action-value function of ferl shares: argument checks, sparse states, the dense traces of its
+head parameters, saving and loading."""
 
 from __future__ import annotations
 
@@ -7,12 +8,13 @@ import math
 import os
 import zipfile
 from pathlib import Path
-from typing import Self
+from typing import NamedTuple, Self
 
 import numpy as np
 import numpy.typing as npt
 
 from ferl import checks
+from ferl.approximators import protocol
 from ferl.atomic import atomic_path
 
 #: A state: a flat array of the observation's values (binary or real, any numeric dtype).
@@ -41,13 +43,48 @@ def as_sparse(state, n_inputs):
 PAPER_WEIGHT_INIT_STD = math.sqrt(0.001)
 
 
+class HeadTraces(NamedTuple):
+    """Dense eligibility traces of a method's head parameters (every parameter outside the learner's input
+    layer), as two flat buffers and named views of them.
+
+    The learner decays and clears the buffers without knowing what is in them (``ferl.agents.traces``:
+    ``Traces.head``, ``Traces.head_f64``); the method's kernels read and write the views, which its kernel
+    model carries (``ferl.approximators.protocol``)."""
+
+    flat: np.ndarray  # every trace in the parameters' dtype, one after the other
+    flat_f64: np.ndarray  # the float64 traces (of a method's own float64 state, such as a learned Z)
+    views: dict[str, np.ndarray]  # each trace by the name of its array, shaped like it (C-contiguous)
+
+
+def head_traces(like: dict[str, np.ndarray], like_f64: dict[str, np.ndarray], dtype) -> HeadTraces:
+    """Zero :class:`HeadTraces`: a trace shaped like each array of ``like`` in ``dtype``, and of ``like_f64``
+    in float64, laid out in the order of the dicts."""
+    views = {}
+    buffers = []
+    for arrays, dt in ((like, dtype), (like_f64, np.float64)):
+        flat = np.zeros(sum(int(np.size(a)) for a in arrays.values()), dtype=dt)
+        start = 0
+        for name, a in arrays.items():
+            views[name] = flat[start : start + np.size(a)].reshape(np.shape(a))
+            start += np.size(a)
+        buffers.append(flat)
+    return HeadTraces(buffers[0], buffers[1], views)
+
+
 class ActionValueFunction:
     """Base of ferl's action-value functions (:class:`FreeEnergyQ`, :class:`ExpectedEnergyQ`,
     :class:`NeuralNetQ`): Q(s, .) for a flat state, discrete actions.
 
     A subclass has its method's compiled kernels registered for the kernel model that
-    :meth:`kernel_model` returns (``ferl.approximators.protocol``); the learner needs nothing else.
+    :meth:`kernel_model` returns (``ferl.approximators.protocol``), and names the parameters that the
+    learner's input layer holds (:attr:`input_params`); the learner needs nothing else. The kernel model
+    carries the dense traces of the other parameters (:meth:`live_head_traces`).
     """
+
+    #: The parameters that the learner's input layer holds, one row per input (``ferl.agents.traces``): the
+    #: input weights (N_s, K) first, then any (N_s,) columns, in the order in which the method's kernels
+    #: read the row sums (``pre_activations``) and write the gradient factors (``grad_in``).
+    input_params: tuple[str, ...] = ("W",)
 
     def __init__(self, n_inputs: int, n_actions: int, n_hidden: int, seed: Seed) -> None:
         self.n_inputs = checks.positive_int("n_inputs", n_inputs)
@@ -55,6 +92,7 @@ class ActionValueFunction:
         self.n_hidden = checks.positive_int("n_hidden", n_hidden)
         self._init_rng = np.random.default_rng(seed)
         self.params: dict[str, np.ndarray] = {}
+        self._head_traces: HeadTraces | None = None
 
     @staticmethod
     def _check_nonnegative(name, value):
@@ -75,9 +113,34 @@ class ActionValueFunction:
         """Every array that learning changes: ``params``, and a method's own state (a learned Z)."""
         return dict(self.params)
 
-    def kernel_model(self):
-        """The ``NamedTuple`` of live arrays that the method's compiled kernels take (``protocol``)."""
+    def kernel_model(self, traces: HeadTraces | None = None):
+        """The ``NamedTuple`` of live arrays that the method's compiled kernels take (``protocol``), with the
+        head traces ``traces`` (default: :meth:`live_head_traces`)."""
         raise NotImplementedError
+
+    def _traced_arrays(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """The arrays with a dense trace: the parameters outside :attr:`input_params` (in the parameters'
+        dtype), and a method's own float64 state (none here; a learned Z for the RBMs)."""
+        return {k: v for k, v in self.params.items() if k not in self.input_params}, {}
+
+    def head_traces(self, dtype: npt.DTypeLike | None = None) -> HeadTraces:
+        """New zero traces of the head parameters, in ``dtype`` (default: the parameters'): not the live ones,
+        for a gradient computed on the side (``gradient``)."""
+        like, like_f64 = self._traced_arrays()
+        weights = self.params[self.input_params[0]]
+        return head_traces(like, like_f64, weights.dtype if dtype is None else dtype)
+
+    def new_head_traces(self) -> HeadTraces:
+        """Fresh zero head traces, which the kernel model carries from now on: a learner's
+        (``ferl.agents.traces.make_traces``, which holds their buffers)."""
+        self._head_traces = self.head_traces()
+        return self._head_traces
+
+    def live_head_traces(self) -> HeadTraces:
+        """The head traces that :meth:`kernel_model` carries (made at the first call)."""
+        if self._head_traces is None:
+            self.new_head_traces()
+        return self._head_traces
 
     def values(self, state: State) -> np.ndarray:
         raise NotImplementedError
@@ -93,6 +156,7 @@ class ActionValueFunction:
         """
         for name, arr in self.params.items():
             self.params[name] = np.ascontiguousarray(arr, dtype=dtype)
+        self._head_traces = None  # made again, in the new dtype
         return self
 
     def _extra_state(self):
@@ -117,12 +181,9 @@ class ActionValueFunction:
 
 
 def load_approximator(path: str | os.PathLike) -> ActionValueFunction:
-    """Read a file written by ``save`` back into the approximator that wrote it."""
-    from ferl.approximators.expected_energy import ExpectedEnergyQ
-    from ferl.approximators.free_energy import FreeEnergyQ
-    from ferl.approximators.neural_net import NeuralNetQ
-
-    classes = {c.__name__: c for c in (FreeEnergyQ, ExpectedEnergyQ, NeuralNetQ)}
+    """Read a file written by ``save`` back into the approximator that wrote it: the class that the file
+    names, as registered by ``ferl.approximators.protocol.approximator`` (every method module of
+    ``ferl.approximators`` registers its class when the package is imported)."""
     path = Path(path)
     if path.is_file() and not zipfile.is_zipfile(path):
         raise ValueError(f"{path}: not a ferl parameter file (not a NumPy .npz archive)")
@@ -134,7 +195,7 @@ def load_approximator(path: str | os.PathLike) -> ActionValueFunction:
         raise ValueError(f"{path}: no such parameter file") from None
     except (OSError, EOFError, ValueError, KeyError, json.JSONDecodeError, zipfile.BadZipFile) as exc:
         raise ValueError(f"{path}: not a ferl parameter file ({exc})") from None
-    cls = classes.get(meta.get("class"))
+    cls = protocol.approximator_class(meta.get("class"))
     if cls is None:
         raise ValueError(f"{path}: unknown approximator class {meta.get('class')!r}")
     try:
@@ -145,4 +206,5 @@ def load_approximator(path: str | os.PathLike) -> ActionValueFunction:
         if name not in arrays or arrays[name].shape != arr.shape:
             raise ValueError(f"{path}: parameter {name!r} missing or of the wrong shape")
         model.params[name] = np.ascontiguousarray(arrays[name])
+    model._head_traces = None  # in the dtype of the file's parameters
     return model

@@ -110,6 +110,7 @@ def expected_energy_bruteforce(W, U, b_state, b_action, b_hidden, s, a):
     return float(prob @ energy)
 
 
+@protocol.approximator
 class ExpectedEnergyQ(RBMActionValues):
     """Action values as scaled negative expected energy of an RBM, Q = -<E>/Z (module docstring).
 

@@ -131,6 +131,7 @@ def free_energy_eq4(W, U, b_state, b_action, b_hidden, s, a):
     return -interaction - s @ b_state - a_vec @ b_action - b_hidden @ h + entropy_terms
 
 
+@protocol.approximator
 class FreeEnergyQ(RBMActionValues):
     """Action values as scaled negative free energy of an RBM, Q = -F/Z (eq. 4-10).
 

@@ -20,17 +20,25 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from ferl.agents import traces as tr_
 from ferl.approximators import protocol
 from ferl.approximators.activations import dsilu, dsilu_derivative, sigmoid, silu
-from ferl.approximators.base import PAPER_WEIGHT_INIT_STD, ActionValueFunction, Seed, State, as_sparse
-from ferl.compiled import kernel
+from ferl.approximators.base import (
+    PAPER_WEIGHT_INIT_STD,
+    ActionValueFunction,
+    HeadTraces,
+    Seed,
+    State,
+    as_sparse,
+)
+from ferl.compiled import axpy2, kernel
 
 
 class NeuralNetModel(NamedTuple):
-    """The small live array of the network, for the compiled kernels: the output weights V (K, N_a)."""
+    """The small live array of the network and its dense trace, for the compiled kernels: the output weights
+    V (K, N_a) and their trace E_V (a view of the learner's head-trace buffer, ``base.HeadTraces``)."""
 
     V: np.ndarray
+    E_V: np.ndarray
 
 
 class SigmoidNetModel(NeuralNetModel):
@@ -131,20 +139,21 @@ def nn_value_and_gradient(m, x, bias, a, g, grad_in):
 
 
 @kernel(inline="always")
-def nn_add_head_gradient(m, tr, a, g, q_sa):
-    """e += dQ/dw_ka = delta_k for the taken action's column (set instead for replacing traces)."""
-    if tr_.is_replacing(tr):
+def nn_add_head_gradient(m, a, g, q_sa, replace):
+    """e += dQ/dw_ka = delta_k for the taken action's column V_.a (eq. 15), set instead with ``replace``
+    (replacing traces: the output node of the taken action is the one that is on)."""
+    if replace:  # a compile-time constant of the learner's trace type
         for k in range(g.shape[0]):
-            tr.E_head[k, a] = g[k]
+            m.E_V[k, a] = g[k]
     else:
         for k in range(g.shape[0]):
-            tr.E_head[k, a] += g[k]
+            m.E_V[k, a] += g[k]
 
 
 @kernel(inline="always")
-def nn_apply_update(m, tr, alpha_delta, delta):
-    """V += alpha * delta * e (eq. 1); the net has no biases (``tr.E_ba``, ``tr.E_bh`` are empty)."""
-    tr_.apply_update(m.V, tr.E_ba, tr.E_bh, tr, alpha_delta)
+def nn_apply_update(m, alpha_delta, delta):
+    """V += alpha * delta * e (eq. 1); the net has no biases."""
+    axpy2(m.V, alpha_delta, m.E_V)
 
 
 for _model, _, _ in ACTIVATIONS.values():
@@ -171,6 +180,7 @@ def nn_hidden_inputs(W, idx, val, nnz, x):
             x[k] += W[i, k] * s
 
 
+@protocol.approximator
 class NeuralNetQ(ActionValueFunction):
     """Two-layer network action values of the NNRL baseline (eq. 15).
 
@@ -214,8 +224,9 @@ class NeuralNetQ(ActionValueFunction):
             "V": rng.normal(0.0, 1.0, (n_hidden, n_actions)),
         }
 
-    def kernel_model(self) -> NeuralNetModel:
-        return ACTIVATIONS[self.activation][0](self.params["V"])
+    def kernel_model(self, traces: HeadTraces | None = None) -> NeuralNetModel:
+        e = (self.live_head_traces() if traces is None else traces).views
+        return ACTIVATIONS[self.activation][0](self.params["V"], e["V"])
 
     def _inputs(self, state):
         idx, val = as_sparse(state, self.n_inputs)
@@ -243,14 +254,14 @@ class NeuralNetQ(ActionValueFunction):
         """dQ(s, a)/dtheta of eq. 15, a dict shaped like ``params``, from the learner's own kernels."""
         action = self._check_action(action)
         idx, val, x = self._inputs(state)
-        model = self.kernel_model()
+        traces = self.head_traces(np.float64)  # zero float64 traces, not the live ones
+        model = self.kernel_model(traces)
         g, grad_in = np.empty(self.n_hidden), np.empty(self.n_hidden)
         q_sa = protocol.value_and_gradient(model, x, 0.0, action, g, grad_in)
-        traces = tr_.head_traces(self.params)
-        protocol.add_head_gradient(model, traces, action, g, q_sa)
+        protocol.add_head_gradient(model, action, g, q_sa, False)
         s = np.zeros(self.n_inputs)
         s[idx] = val
-        return {"W": np.outer(s, grad_in), "V": traces.E_head.copy()}
+        return {"W": np.outer(s, grad_in), "V": traces.views["V"].copy()}
 
     def _extra_state(self):
         return {} if self.activation == "sigmoid" else {"activation": self.activation}

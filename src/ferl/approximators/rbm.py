@@ -25,11 +25,17 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
-from ferl.agents import traces as tr_
 from ferl.approximators import protocol
 from ferl.approximators.activations import sigmoid
-from ferl.approximators.base import PAPER_WEIGHT_INIT_STD, ActionValueFunction, Seed, State, as_sparse
-from ferl.compiled import kernel
+from ferl.approximators.base import (
+    PAPER_WEIGHT_INIT_STD,
+    ActionValueFunction,
+    HeadTraces,
+    Seed,
+    State,
+    as_sparse,
+)
+from ferl.compiled import axpy1, axpy2, kernel
 
 #: The named rules of ``scale``: Z = sqrt(N_s); Z = sqrt(N_s) * K / 20; Z learned from sqrt(N_s).
 SCALE_RULES = ("sqrt_inputs", "hidden_aware", "learnable")
@@ -41,13 +47,18 @@ SCALE_FLOOR = 1.0
 
 
 class RBMModel(NamedTuple):
-    """The small live arrays of an RBM action value, for the compiled kernels (``protocol``)."""
+    """The small live arrays of an RBM action value and their dense traces, for the compiled kernels
+    (``protocol``); the traces are views of the learner's head-trace buffers (``base.HeadTraces``)."""
 
     U: np.ndarray  # (N_a, K)
     b_action: np.ndarray  # (N_a,)
     b_hidden: np.ndarray  # (K,)
     scale: np.ndarray  # float64 (1,): Z
     scale_learning: np.ndarray  # float64 [step size of Z (0: Z fixed), lower bound of Z]
+    E_U: np.ndarray  # (N_a, K) trace of U
+    E_ba: np.ndarray  # (N_a,) trace of b_action
+    E_bh: np.ndarray  # (K,) trace of b_hidden
+    E_scale: np.ndarray  # float64 (1,) trace of a learned Z (zero, unused, for a fixed Z)
 
 
 def resolve_scale(scale, n_inputs, n_hidden) -> tuple[float, bool]:
@@ -87,44 +98,54 @@ def rbm_pre_activations(m, sums, beta, x):
 
 
 @kernel(inline="always")
-def rbm_add_head_gradient(m, tr, a, g, q_sa):
-    """e += dQ/dtheta for U_a., b_k (factor ``g_k``), b_a (1/Z) and a learned Z (dQ/dZ = -Q/Z); set instead
-    of added for replacing traces (every one of them has its input node on at every step)."""
+def rbm_add_head_gradient(m, a, g, q_sa, replace):
+    """e += dQ/dtheta for U_a., b_k (factor ``g_k`` = h_k / Z, eq. 10), b_a (1/Z) and a learned Z
+    (dQ/dZ = -Q/Z); set instead of added with ``replace`` (replacing traces).
+
+    Under the replacing rule (``ferl.agents.traces``) the trace of a parameter is set where its input node
+    is on at (s_t, a_t): the row U_a., b_a of the taken action (a_j = 1) and the hidden biases b_k, whose
+    input is the constant bias node (value 1, section 2.2), on at every step: the extreme case of the revisits
+    that Singh & Sutton's argument is about (an accumulating trace grows to 1/(1 - gamma*lambda), 4.3 times
+    its gradient at gamma*lambda = 0.768); replaced, they keep only the current gradient. A learned Z is
+    replaced too, so that one rule covers every parameter with no exception. (The rows W_i., b_i of the
+    active state nodes, gradient s_i h_k / Z and s_i / Z, are the learner's input layer.)"""
     inv_z = 1.0 / m.scale[0]
     K = g.shape[0]
     learn_z = m.scale_learning[0] > 0.0
-    if tr_.is_replacing(tr):
+    if replace:  # a compile-time constant of the learner's trace type
         for k in range(K):
-            tr.E_head[a, k] = g[k]
-            tr.E_bh[k] = g[k]
-        tr.E_ba[a] = inv_z
+            m.E_U[a, k] = g[k]
+            m.E_bh[k] = g[k]
+        m.E_ba[a] = inv_z
         if learn_z:
-            tr.E_scale[0] = -q_sa * inv_z
+            m.E_scale[0] = -q_sa * inv_z
     else:
         for k in range(K):
-            tr.E_head[a, k] += g[k]
-            tr.E_bh[k] += g[k]
-        tr.E_ba[a] += inv_z
+            m.E_U[a, k] += g[k]
+            m.E_bh[k] += g[k]
+        m.E_ba[a] += inv_z
         if learn_z:
-            tr.E_scale[0] += -q_sa * inv_z
+            m.E_scale[0] += -q_sa * inv_z
 
 
 @kernel(inline="always")
-def rbm_apply_update(m, tr, alpha_delta, delta):
+def rbm_apply_update(m, alpha_delta, delta):
     """theta += alpha * delta * e for U, b_a, b_k (eq. 7), and Z += scale_alpha * delta * e_Z for a learned Z,
     kept at its lower bound or above."""
-    tr_.apply_update(m.U, m.b_action, m.b_hidden, tr, alpha_delta)
+    axpy2(m.U, alpha_delta, m.E_U)
+    axpy1(m.b_action, alpha_delta, m.E_ba)
+    axpy1(m.b_hidden, alpha_delta, m.E_bh)
     step = m.scale_learning[0]
     if step > 0.0:
-        m.scale[0] = max(m.scale[0] + step * delta * tr.E_scale[0], m.scale_learning[1])
+        m.scale[0] = max(m.scale[0] + step * delta * m.E_scale[0], m.scale_learning[1])
 
 
 @kernel
 def rbm_state_terms(W, b_state, b_hidden, idx, val, nnz, x):
     """The action-independent part of the forward pass for the sparse state ``(idx, val)[:nnz]`` from
     plain parameter arrays: ``x_k = sum_i w_ik s_i + b_k`` into ``x``; returns ``sum_i b_i s_i``. (The
-    learner reads its lazy parameters through ``ferl.agents.traces.input_sums`` and
-    :func:`rbm_pre_activations` instead.)"""
+    learner reads its lazy parameters through its input layer's row sums and :func:`rbm_pre_activations`
+    instead.)"""
     K = x.shape[0]
     for k in range(K):
         x[k] = b_hidden[k]
@@ -150,10 +171,12 @@ class RBMActionValues(ActionValueFunction):
     the RBM's parameters, its scale Z and the Python face over the method's compiled kernels.
 
     A subclass sets ``model_class``, the :class:`RBMModel` subclass its kernels are registered for
-    (``ferl.approximators.protocol``).
+    (``ferl.approximators.protocol``). The learner's input layer holds W and the state biases b_i
+    (:attr:`input_params`: column K of a layer row is b_i, which :func:`rbm_pre_activations` reads).
     """
 
     model_class: type[RBMModel]
+    input_params = ("W", "b_state")
 
     def __init__(
         self,
@@ -211,9 +234,16 @@ class RBMActionValues(ActionValueFunction):
     def live_arrays(self) -> dict[str, np.ndarray]:
         return {**self.params, "scale": self._scale} if self.learns_scale else dict(self.params)
 
-    def kernel_model(self) -> RBMModel:
+    def _traced_arrays(self):
+        """U, b_action, b_hidden in the parameters' dtype; Z (always float64) beside them."""
+        like, _ = super()._traced_arrays()
+        return like, {"scale": self._scale}
+
+    def kernel_model(self, traces: HeadTraces | None = None) -> RBMModel:
         p = self.params
-        return self.model_class(p["U"], p["b_action"], p["b_hidden"], self._scale, self._scale_learning)
+        e = (self.live_head_traces() if traces is None else traces).views
+        return self.model_class(p["U"], p["b_action"], p["b_hidden"], self._scale, self._scale_learning,
+                                e["U"], e["b_action"], e["b_hidden"], e["scale"])  # fmt: skip
 
     def _state_terms(self, state):
         idx, val = as_sparse(state, self.n_inputs)
@@ -242,27 +272,28 @@ class RBMActionValues(ActionValueFunction):
         -Q/Z (for a fixed Z, ``-self.values(s)[a] / self.scale`` is what learning it would follow).
 
         Computed by the learner's own kernels: the factors of ``value_and_gradient`` for the input rows, and
-        the head traces that ``add_head_gradient`` writes into zero traces.
+        the head traces that ``add_head_gradient`` writes into zero float64 traces (not the live ones).
         """
         action = self._check_action(action)
         idx, val, x, bias = self._state_terms(state)
-        model = self.kernel_model()
+        traces = self.head_traces(np.float64)
+        model = self.kernel_model(traces)
         g = np.empty(self.n_hidden)
         grad_in = np.empty(self.n_hidden + 1)
         q_sa = protocol.value_and_gradient(model, x, bias, action, g, grad_in)
-        traces = tr_.head_traces(self.params)
-        protocol.add_head_gradient(model, traces, action, g, q_sa)
+        protocol.add_head_gradient(model, action, g, q_sa, False)
         s = np.zeros(self.n_inputs)
         s[idx] = val
+        e = traces.views
         grad = {
             "W": np.outer(s, grad_in[: self.n_hidden]),
-            "U": traces.E_head.copy(),
+            "U": e["U"].copy(),
             "b_state": s * grad_in[self.n_hidden],
-            "b_action": traces.E_ba.copy(),
-            "b_hidden": traces.E_bh.copy(),
+            "b_action": e["b_action"].copy(),
+            "b_hidden": e["b_hidden"].copy(),
         }
         if self.learns_scale:
-            grad["scale"] = np.array(traces.E_scale[0])  # -Q/Z, from add_head_gradient
+            grad["scale"] = np.array(e["scale"][0])  # -Q/Z, from add_head_gradient
         return grad
 
     def _extra_state(self):
