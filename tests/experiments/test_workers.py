@@ -89,3 +89,56 @@ def test_a_killed_worker_costs_only_its_run_which_is_redone(tmp_path):
     assert "failed" not in err.lower().replace("failed 0", "")
     configs = expand_spec(read_sweep_spec(tmp_path / "sweep.toml"))
     assert len(finished_runs(tmp_path / "out")) == len(configs) == 6
+
+
+# --- tasks that wait for others (the compile-once plan of local sweeps) ------------------------------
+
+
+def test_a_task_waits_for_the_one_it_names_and_runs_where_it_ran(tmp_path):
+    from pool_tasks import pid_after  # noqa: PLC0415
+
+    from ferl.experiments.workers import WorkerPool  # noqa: PLC0415
+
+    tasks = [(1.0,), (0.0,), (0.0,), (0.0,)]
+    after = [None, 0, 0, None]
+    with WorkerPool(2) as pool:
+        order = list(pool.run(pid_after, tasks, after))
+    indices = [i for i, _ in order]
+    pids = dict(order)
+    assert sorted(indices) == [0, 1, 2, 3]
+    assert indices.index(0) < indices.index(1) and indices.index(0) < indices.index(2)
+    assert indices[0] == 3  # free of any wait: it ran at once in the other worker
+    assert pids[1] == pids[0]  # the worker that ran task 0 took the first task that waited for it
+
+
+def test_after_must_name_an_earlier_task():
+    from ferl.experiments.workers import WorkerPool  # noqa: PLC0415
+
+    with WorkerPool(2) as pool, pytest.raises(ValueError, match="earlier task"):
+        list(pool.run(print, [(), ()], [1, None]))
+    with WorkerPool(2) as pool, pytest.raises(ValueError, match="entries"):
+        list(pool.run(print, [(), ()], [None]))
+
+
+def test_an_idle_worker_that_dies_is_replaced_without_a_word(recwarn):
+    import threading  # noqa: PLC0415
+
+    from pool_tasks import pid_after  # noqa: PLC0415
+
+    from ferl.experiments.workers import WorkerPool  # noqa: PLC0415
+
+    killed = []
+
+    def kill_the_idle_worker():  # while task 0 runs, the other worker idles: its tasks wait for task 0
+        idle = [w for w in pool._workers if w.index is None]
+        killed.append(idle[0].process.pid)
+        os.kill(killed[0], signal.SIGKILL)
+
+    with WorkerPool(2) as pool:
+        timer = threading.Timer(1.0, kill_the_idle_worker)
+        timer.start()
+        pids = dict(pool.run(pid_after, [(3.0,), (0.0,), (0.0,)], [None, 0, 0]))
+        timer.join()
+    assert sorted(pids) == [0, 1, 2]
+    assert killed and killed[0] not in pids.values()
+    assert not [w for w in recwarn if "died" in str(w.message)]

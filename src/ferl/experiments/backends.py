@@ -14,6 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from ferl.experiments.config import RunConfig
+from ferl.experiments.workers import MAX_ATTEMPTS, WorkerPool
 
 BACKENDS = ("local", "ray")
 RAY_MISSING = 'the ray backend needs Ray, which is not installed: pip install "ferl[ray]"'
@@ -76,11 +77,16 @@ def run_local(configs: list[RunConfig], jobs: int, checkpoints=None) -> Iterator
     if jobs <= 1 or len(configs) <= 1:
         yield from run_inline(configs, checkpoints)
         return
-    from ferl.experiments.workers import WorkerPool
-
     tasks = [(config, checkpoints[i] if checkpoints else None) for i, config in enumerate(configs)]
-    with WorkerPool(min(jobs, len(configs))) as pool:
+    with WorkerPool(min(jobs, len(configs)), on_death=death_payload) as pool:
         yield from pool.run(execute_run, tasks)
+
+
+def death_payload(index, exitcode) -> dict:
+    """The failure of a task whose worker died ``MAX_ATTEMPTS`` times (``WorkerPool``'s ``on_death``)."""
+    reason = f"signal {-exitcode}" if exitcode is not None and exitcode < 0 else f"exit code {exitcode}"
+    exc = RuntimeError(f"the worker process running this run died {MAX_ATTEMPTS} times ({reason})")
+    return failure(exc, f"{exc}\n")
 
 
 def import_ray():
