@@ -90,9 +90,25 @@ class _PackageCacheImpl(caching.CompileResultCacheImpl):
 
 
 class PackageCache(caching.FunctionCache):
-    """Numba's function cache, stamped with :func:`source_stamp` (module docstring)."""
+    """Numba's function cache, stamped with :func:`source_stamp` (module docstring). Its saves take a lock
+    on the cache folder: Numba rereads, extends and rewrites a function's index, so two processes saving
+    two specializations of one function at once (a sweep's workers) could lose one or number both alike."""
 
     _impl_class = _PackageCacheImpl
+
+    def save_overload(self, sig, data):
+        if not self._enabled:
+            return super().save_overload(sig, data)
+        try:
+            import fcntl
+
+            self._impl.locator.ensure_cache_path()
+            lock = open(Path(self._cache_path) / "ferl-save.lock", "a")  # noqa: SIM115
+        except (ImportError, OSError):  # no fcntl (Windows), or no lock file: save as Numba does
+            return super().save_overload(sig, data)
+        with lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+            super().save_overload(sig, data)
 
 
 def jit(fn=None, **options):
