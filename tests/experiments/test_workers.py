@@ -24,10 +24,12 @@ from ferl.experiments.sweep_spec import expand_spec  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 
+# Two methods of two kernel specializations: both workers are busy from the start (compiling one each),
+# so the worker killed is running a task.
 SMALL_SWEEP = """
 task = "gridworld"
-methods = ["nnrl"]
-runs = 6
+methods = ["scaled-ferl", "nnrl"]
+runs = 3
 episodes = 400
 """
 

@@ -4,6 +4,12 @@ Every backend runs the same worker, :func:`execute_run`, which learns one run an
 produced (records, summary, learned model) or the error it hit; nothing is written by a worker. The
 backends yield ``(index, payload)`` pairs as runs finish, in any order, and the driver
 (:func:`ferl.experiments.sweep.run_sweep`) writes each run itself, so the three give identical files.
+
+**Compiling once.** On a cold Numba cache a run spends most of its time compiling its kernels, once per
+specialization (the method's model, the task, the dtype, the trace type: :func:`kernel_key`). The local
+pool compiles each specialization that more than one run needs once, in one worker
+(:func:`compile_kernels`), before those runs start; different specializations compile in different workers
+at the same time, and the other workers load them from Numba's on-disk cache (``ferl.compiled``).
 """
 
 from __future__ import annotations
@@ -53,6 +59,52 @@ def execute_run(config: RunConfig, checkpoint=None) -> dict:
         return failure(exc)
 
 
+def compile_kernels(config: RunConfig) -> dict:
+    """Compile the kernels of a run of ``config`` (or load them from Numba's cache) without learning: its
+    compiled loop (``ferl.engine.load_kernels``) and its action values of an observation (what the task's
+    evaluation calls), on a learner and an environment of its own; ``{"ok": True, "seconds": ...}`` or a
+    :func:`failure`. Nothing of the run itself is touched: its results are those it gives without this."""
+    try:
+        import time
+
+        from ferl.engine import load_kernels
+        from ferl.experiments.train import make_agent
+
+        start = time.perf_counter()
+        env, agent, env_seed = make_agent(config)
+        load_kernels(agent, env, seed=env_seed)
+        observation, _ = env.reset(seed=env_seed)
+        agent.approximator.values(observation)
+        return {"ok": True, "seconds": time.perf_counter() - start}
+    except Exception as exc:  # the run itself will meet it again, and report it
+        return failure(exc)
+
+
+def kernel_key(config: RunConfig) -> tuple:
+    """What picks the specialization of a run's compiled kernels: runs with the same key use the same
+    machine code. The task, the method's model (its class and fixed options), the dtype, the trace type,
+    whether Z is learned and whether traces last beyond one step (``gamma * lam > 0``). Only a hint for
+    scheduling: a key that is too coarse or too fine costs a compile or a cache load, never a result."""
+    from ferl.methods import method
+
+    model = method(config.method)
+    return (
+        config.task,
+        model.approximator.__module__,
+        model.approximator.__qualname__,
+        tuple(sorted(model.options.items())),
+        config.dtype,
+        config.traces,
+        bool(config.scale_alpha),
+        config.gamma * config.lam > 0.0,
+    )
+
+
+def call(function, *args):
+    """``function(*args)``: the one function of the local pool's workers, which run several kinds of task."""
+    return function(*args)
+
+
 def failure(exc: BaseException, tb_text: str | None = None) -> dict:
     message = f"{type(exc).__name__}: {exc}".splitlines()[0] if str(exc) else type(exc).__name__
     return {"ok": False, "error": message, "traceback": tb_text or "".join(traceback.format_exception(exc))}
@@ -73,13 +125,33 @@ def run_inline(configs: list[RunConfig], checkpoints=None) -> Iterator[tuple[int
 
 
 def run_local(configs: list[RunConfig], jobs: int, checkpoints=None) -> Iterator[tuple[int, dict]]:
-    """A pool of ``jobs`` worker processes (:mod:`ferl.experiments.workers`); ``jobs=1`` runs inline."""
+    """A pool of ``jobs`` worker processes (:mod:`ferl.experiments.workers`); ``jobs=1`` runs inline.
+
+    Each :func:`kernel_key` that several runs share is compiled once first (:func:`compile_kernels`), and
+    its runs start when it is done, preferably in the worker that compiled it; while one worker compiles,
+    another compiles a different specialization or runs one already compiled. So no two workers compile
+    the same kernels side by side on a cold cache."""
     if jobs <= 1 or len(configs) <= 1:
         yield from run_inline(configs, checkpoints)
         return
-    tasks = [(config, checkpoints[i] if checkpoints else None) for i, config in enumerate(configs)]
-    with WorkerPool(min(jobs, len(configs)), on_death=death_payload) as pool:
-        yield from pool.run(execute_run, tasks)
+    keys = [kernel_key(config) for config in configs]
+    shared = [key for key in dict.fromkeys(keys) if keys.count(key) > 1]
+    first_run = {key: keys.index(key) for key in shared}
+    compile_of = {key: i for i, key in enumerate(shared)}  # the compile tasks come first
+    tasks = [(compile_kernels, configs[first_run[key]]) for key in shared]
+    tasks += [(execute_run, c, checkpoints[i] if checkpoints else None) for i, c in enumerate(configs)]
+    after = [None] * len(shared) + [compile_of.get(key) for key in keys]
+    n_compiles = len(shared)
+
+    def describe(index):
+        if index < n_compiles:
+            return f"the compile of the kernels of run {first_run[shared[index]] + 1}"
+        return f"run {index - n_compiles + 1}"
+
+    with WorkerPool(min(jobs, len(configs)), on_death=death_payload, describe=describe) as pool:
+        for index, payload in pool.run(call, tasks, after):
+            if index >= n_compiles:  # a compile's result is only that its runs may start
+                yield index - n_compiles, payload
 
 
 def death_payload(index, exitcode) -> dict:
