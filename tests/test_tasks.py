@@ -1,5 +1,7 @@
 """The table of tasks (ferl.tasks): each task's environment, settings and compiled loop in one place."""
 
+import importlib
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -73,8 +75,8 @@ def test_the_environment_its_step_cap_and_its_compiled_loop(name, cls, cap):
     env = gym.make(spec.env_id)
     assert tasks.task_of_env(env.unwrapped) is spec
     assert tasks.task_of_env(env) is None  # wrapped: not the task's class itself
-    run_chunk, limit = runner._compiled_loop(env)
-    assert run_chunk is spec.chunk_function() and limit == cap
+    module, limit = runner._compiled_loop(env)
+    assert module is importlib.import_module(spec.chunk) and limit == cap
     env.close()
 
 

@@ -252,11 +252,11 @@ class RobotTask(Task):
 
 _TABLE = (
     DigitFloorTask("gridworld", "ferl/DigitFloor-v0", "ferl.envs.digit_floor:DigitFloorEnv", max_steps=1000,
-                   gamma=0.96, default_episodes=10_000, chunk="digit_floor_chunk", tauk=0.01,
+                   gamma=0.96, default_episodes=10_000, chunk="ferl.engine.loops.digit_floor", tauk=0.01,
                    title="digit floor", setting_headers=("τ0", "τk"), reward_reaches_one=True),
     RobotTask("robot", "ferl/VisualNavigation-v0", "ferl.envs.visual_navigation:VisualNavigationEnv",
               max_steps=2000, gamma=0.98, default_episodes=2_000, always_recorded=("n_goals",),
-              record_keys=("goal", "collisions", "start_area"), chunk="visual_navigation_chunk",
+              record_keys=("goal", "collisions", "start_area"), chunk="ferl.engine.loops.visual_navigation",
               title="robot navigation", setting_headers=("goals",), curve_column="steps",
               curve_label="steps to goal", curve_log_scale=True),
 )  # fmt: skip

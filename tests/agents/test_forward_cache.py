@@ -13,7 +13,7 @@ import pytest
 
 from ferl.agents import SarsaLambda
 from ferl.agents import traces as tr_
-from ferl.agents.sarsa import sarsa_step, select_action
+from ferl.agents.sarsa import Schedule, Scratch, sarsa_step, select_action
 from ferl.approximators import ExpectedEnergyQ, FreeEnergyQ, NeuralNetQ, protocol
 
 N, A, K = 30, 3, 6
@@ -59,7 +59,8 @@ def test_cache_matches_a_fresh_pass_after_every_step(make):
     for t in range(12):
         nidx, nval = states[(t + 1) % len(states)]
         action, delta = sarsa_step(model, tr, action, 1.0, False, nidx, nval, nidx.size,
-                                   0.9, 0.8, 0.05, 1.0, rng, work, qbuf)  # fmt: skip
+                                   Schedule(0.9, 0.8, 0.05, 1.0, 0.0), 1.0,
+                                   Scratch(rng, work, qbuf))  # fmt: skip
         assert np.isfinite(delta) and delta != 0.0  # the parameters changed at every step
         assert tr.state_nnz[0] == nidx.size
         np.testing.assert_array_equal(tr.state_idx[: nidx.size], nidx)  # s_{t+1} became the learner's s_t
@@ -81,6 +82,6 @@ def test_a_reset_of_the_traces_makes_the_step_recompute_its_pass():
     tr_.fold(tr, True)  # drops the cached pass (an episode end)
     assert tr.fwd_info[0] == 0.0
     tr.fwd[:] = 1e9  # a stale cache would poison Q(s_t, a_t)
-    _, delta = sarsa_step(model, tr, action, 0.0, False, nidx, nval, nidx.size, 0.9, 0.8, 0.5, 1.0, rng, work,
-                          qbuf)  # fmt: skip
+    _, delta = sarsa_step(model, tr, action, 0.0, False, nidx, nval, nidx.size,
+                          Schedule(0.9, 0.8, 0.5, 1.0, 0.0), 1.0, Scratch(rng, work, qbuf))  # fmt: skip
     assert np.isfinite(delta) and abs(delta) < 10.0

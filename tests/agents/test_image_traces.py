@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from ferl.agents import image_traces, traces
-from ferl.agents.sarsa import sarsa_step, select_action
+from ferl.agents.sarsa import Schedule, Scratch, sarsa_step, select_action
 from ferl.engine import run, runner
 from ferl.experiments.config import resolve_config
 from ferl.experiments.train import make_agent
@@ -89,8 +89,9 @@ def _steps(agent, tr, env, path, reset_after=None):
     for t, state in enumerate(path[1:]):
         traces.declare(tr, state)
         idx, nnz = states[state]
-        action, delta = sarsa_step(model, tr, action, 0.0, False, idx, ones, nnz, 0.96, 0.8, 0.28, 1.0, rng,
-                                   agent._work, agent._q)  # fmt: skip
+        action, delta = sarsa_step(model, tr, action, 0.0, False, idx, ones, nnz,
+                                   Schedule(0.96, 0.8, 0.28, 1.0, 0.0), 1.0,
+                                   Scratch(rng, agent._work, agent._q))  # fmt: skip
         out.append((action, delta))
         if t == reset_after:
             traces.fold(tr, True)
@@ -129,8 +130,9 @@ def test_overlaps_are_the_shared_pixels():
     for state in path[1:]:
         traces.declare(tr, state)
         idx, nnz = states[state]
-        action, _ = sarsa_step(model, tr, action, 0.0, False, idx, np.ones(784), nnz, 0.96, 0.8, 0.001, 1.0,
-                               rng, agent._work, agent._q)  # fmt: skip
+        action, _ = sarsa_step(model, tr, action, 0.0, False, idx, np.ones(784), nnz,
+                               Schedule(0.96, 0.8, 0.001, 1.0, 0.0), 1.0,
+                               Scratch(rng, agent._work, agent._q))  # fmt: skip
     assert tr.n_slots[0] == 9
     pixels = [set(tr.slot_rows[s, : tr.slot_nnz[s]]) for s in range(9)]
     for s in range(9):

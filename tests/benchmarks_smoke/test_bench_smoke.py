@@ -113,7 +113,7 @@ def test_profile_engine_copies_the_compiled_engine_and_disassembles_it(tmp_path,
         sys.path.remove(str(BENCHMARKS))
     import numpy as np  # noqa: PLC0415
 
-    from ferl.engine.digit_floor import run_digit_floor  # noqa: PLC0415
+    from ferl.engine.loops.digit_floor import run_digit_floor  # noqa: PLC0415
 
     code_path = tmp_path / "code.npz"
     profile_engine.record("gridworld", "nnrl", "both", episodes=3, repeats=2, code_path=code_path)

@@ -23,7 +23,7 @@ from ferl.approximators.free_energy import FreeEnergyQ
 from ferl.approximators.neural_net import NeuralNetQ
 from ferl.compiled import in_dtype_of, jit
 from ferl.engine import run
-from ferl.engine.digit_floor import run_digit_floor
+from ferl.engine.loops.digit_floor import run_digit_floor
 from ferl.experiments.config import resolve_config
 from ferl.experiments.train import make_agent, train
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Callable
+from typing import NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -28,6 +29,29 @@ from ferl.approximators.base import ActionValueFunction, Seed, State, as_sparse
 from ferl.checks import episode_count, number
 from ferl.compiled import generator_from, generator_handle, kernel, machine_code
 from ferl.wrappers import keeps_observations
+
+
+class Schedule(NamedTuple):
+    """The learning rule's settings (Table 1) as the kernels take them, float64 scalars: ``gamma`` and
+    ``lam``, the discount factor and trace-decay rate of eq. 2-3 / 8-9; ``alpha``, the learning rate of
+    eq. 1 / 7; ``tau0`` and ``tauk``, the temperature schedule tau(i) = tau0 / (1 + tauk * i) of eq. 14."""
+
+    gamma: float
+    lam: float
+    alpha: float
+    tau0: float
+    tauk: float
+
+
+class Scratch(NamedTuple):
+    """The learner's random stream and scratch arrays, which :func:`sarsa_step` draws from and overwrites:
+    ``rng``, the action-selection ``numpy.random.Generator`` (in :func:`loop_step` its
+    ``ferl.compiled.generator_handle``, uint64 (5,)); ``work``, float64 (2, K) scratch for K hidden nodes;
+    ``q``, float64 (N_a,) scratch for the action values."""
+
+    rng: object
+    work: np.ndarray
+    q: np.ndarray
 
 
 @kernel(inline="always")
@@ -100,15 +124,17 @@ def select_action(m, tr, idx, val, nnz, tau, rng, work, q):
 
 
 @kernel
-def sarsa_step(m, tr, action, reward, terminal, nidx, nval, nnnz, gamma, lam, alpha, tau, rng, work, q):
+def sarsa_step(m, tr, action, reward, terminal, nidx, nval, nnnz, schedule, tau, scratch):
     """Learn from one transition (s_t, a_t, r_t, s_{t+1}) and return ``(a_{t+1}, delta_t)``.
 
     ``m`` is the action-value function's kernel model; its kernels (``ferl.approximators.protocol``) give the
     values and gradient factors, so this rule is the same for every method. s_t is the learner's own state,
     the one of the last :func:`select_action` or the s_{t+1} of the last call, so the values used here are
     always those of the state learned from, whatever the caller passes; s_{t+1} is ``(nidx, nval)[:nnnz]``.
-    The input weights (and state biases) are read and written in ``tr.layer``. ``work`` is (2, K) float64
-    scratch and ``q`` (N_a,) scratch. When ``terminal`` the next state is not read and a_{t+1} = -1. A
+    The input weights (and state biases) are read and written in ``tr.layer``. ``schedule`` is the
+    :class:`Schedule` (gamma, lambda, alpha are read), ``tau`` the episode's temperature (eq. 14) and
+    ``scratch`` the :class:`Scratch` (a_{t+1} is drawn from its ``rng``). When ``terminal`` the next state
+    is not read and a_{t+1} = -1. A
     non-finite delta (or non-finite Q) returns at once with a_{t+1} = -1 and no parameter update, so the
     caller stops a diverged run at the first step whose TD error is not finite (the update before it may
     already have overflowed some parameters). The traces may already hold this step's gradient then; it leaves
@@ -119,6 +145,8 @@ def sarsa_step(m, tr, action, reward, terminal, nidx, nval, nnnz, gamma, lam, al
     s_{t+1}) finds in ``tr.fwd`` instead of making a second pass. After a reset of the traces (which drops
     that cache) the pass over s_t is made again.
     """
+    gamma, lam, alpha = schedule.gamma, schedule.lam, schedule.alpha
+    rng, work, q = scratch.rng, scratch.work, scratch.q
     width = tr.layer.shape[1] // 2
     x = work[0]
     g = work[1]
@@ -190,11 +218,9 @@ def loop_select(m, tr, idx, val, nnz, tau, rng_handle, work, q):
 
 
 @kernel
-def loop_step(
-    m, tr, action, reward, terminal, obs, nidx, nval, nnnz, gamma, lam, alpha, tau, rng_handle, work, q
-):
-    """:func:`sarsa_step` for the Python loop of :class:`SarsaLambda`, the random generator given by
-    ``ferl.compiled.generator_handle``; returns ``(a_{t+1}, delta_t, nnz of s_{t+1})``.
+def loop_step(m, tr, action, reward, terminal, obs, nidx, nval, nnnz, schedule, tau, scratch):
+    """:func:`sarsa_step` for the Python loop of :class:`SarsaLambda`, the random generator of ``scratch``
+    given by ``ferl.compiled.generator_handle``; returns ``(a_{t+1}, delta_t, nnz of s_{t+1})``.
 
     With ``nnnz < 0`` the next state is the dense float64 vector ``obs``, converted first into ``nidx`` and
     ``nval`` (:func:`dense_to_sparse`); then a non-finite ``obs`` returns ``(-1, nan, -1)`` without any
@@ -204,9 +230,8 @@ def loop_step(
         nnnz = dense_to_sparse(obs, nidx, nval)
         if nnnz < 0:
             return -1, math.nan, -1
-    rng = generator_from(rng_handle)
-    next_action, delta = sarsa_step(m, tr, action, reward, terminal, nidx, nval, nnnz, gamma, lam, alpha, tau,
-                                    rng, work, q)  # fmt: skip
+    drawn = Scratch(generator_from(scratch.rng), scratch.work, scratch.q)
+    next_action, delta = sarsa_step(m, tr, action, reward, terminal, nidx, nval, nnnz, schedule, tau, drawn)
     return next_action, delta, nnnz
 
 
@@ -327,6 +352,14 @@ class SarsaLambda:
         """tau(i) of eq. 14 for episode ``i`` (default: the next episode to run)."""
         return temperature(self.tau0, self.tauk, self.episodes_done if episode is None else episode)
 
+    def schedule(self) -> Schedule:
+        """The learning settings as the kernels take them (:class:`Schedule`)."""
+        return Schedule(self.gamma, self.lam, self.alpha, self.tau0, self.tauk)
+
+    def scratch(self) -> Scratch:
+        """The random stream and scratch arrays of the compiled kernels (:class:`Scratch`)."""
+        return Scratch(self.rng, self._work, self._q)
+
     def _args(self):
         """The kernels' first two arguments: the approximator's kernel model and the traces."""
         return self.approximator.kernel_model(), self.traces
@@ -344,13 +377,16 @@ class SarsaLambda:
         idx, val = buffers
         dense = np.zeros(n)
         rng = generator_handle(self.rng)
-        end = (self.gamma, self.lam, self.alpha, 1.0, rng, self._work, self._q)
+        scratch = Scratch(rng, self._work, self._q)
         calls = (
             machine_code(loop_select, (*args, idx, val, 0, 1.0, rng, self._work, self._q)),
-            machine_code(loop_step, (*args, 0, 0.0, False, dense, idx, val, 0, *end)),
+            machine_code(
+                loop_step, (*args, 0, 0.0, False, dense, idx, val, 0, self.schedule(), 1.0, scratch)
+            ),  # fmt: skip
             machine_code(dense_to_sparse, (dense, idx, val)),
             machine_code(tr_.fold, (args[1], True)),
             rng,
+            scratch,
             buffers,
             dense,
         )
@@ -384,10 +420,10 @@ class SarsaLambda:
         episode = self.episodes_done
         tau = self.temperature(episode)
         n_inputs, n_actions = self.approximator.n_inputs, self.approximator.n_actions
-        select, step, to_sparse, fold, rng, buffers, dense = self._compiled_calls()
+        select, step, to_sparse, fold, rng, scratch, buffers, dense = self._compiled_calls()
         sparse = getattr(env.unwrapped, "sparse_observation", None) if keeps_observations(env) else None
         idx, val = buffers
-        gamma, lam, alpha, work, q = self.gamma, self.lam, self.alpha, self._work, self._q
+        schedule, work, q = self.schedule(), self._work, self._q
         args = self._args()
 
         def read(obs, into_idx, into_val):
@@ -419,21 +455,7 @@ class SarsaLambda:
                 total += reward
                 nnnz = read(obs, idx, val)  # s_{t+1}; the learner keeps its own copy of s_t
                 next_action, delta, nnnz = step(
-                    *args,
-                    action,
-                    reward,
-                    terminated,
-                    dense,
-                    idx,
-                    val,
-                    nnnz,
-                    gamma,
-                    lam,
-                    alpha,
-                    tau,
-                    rng,
-                    work,
-                    q,
+                    *args, action, reward, terminated, dense, idx, val, nnnz, schedule, tau, scratch
                 )
                 if nnnz < 0:
                     raise ValueError("state contains NaN or infinite values")

@@ -1,9 +1,16 @@
-"""Chunked driver of the compiled loops, with progress callbacks and divergence reporting."""
+"""Chunked driver of the compiled loops, with progress callbacks and divergence reporting.
+
+Each task's compiled loop is the module its table entry names (``ferl.tasks.Task.chunk``, e.g.
+``ferl.engine.loops.digit_floor``), imported by name when the task first runs; its ``run_chunk(agent, env,
+traces, first_episode, n, reset_first, max_steps) -> (done, records)`` runs one chunk of episodes through
+the generic episode loop of :mod:`ferl.engine.loop`.
+"""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from importlib import import_module
 
 import gymnasium as gym
 import numpy as np
@@ -12,8 +19,6 @@ from ferl import compiled
 from ferl.agents import image_traces
 from ferl.agents.sarsa import DivergedError, SarsaLambda, check_env
 from ferl.checks import episode_count
-from ferl.engine.digit_floor import run_digit_floor
-from ferl.engine.visual_navigation import run_visual_navigation
 from ferl.tasks import TASKS, task_of_env
 from ferl.wrappers import neutral_step_limit
 
@@ -37,56 +42,27 @@ def empty_records(task_keys=()):
     return {key: np.zeros(0, dtype=RECORD_DTYPES[key]) for key in RECORD_KEYS + tuple(task_keys)}
 
 
-def _learner_args(agent):
-    return agent.approximator.kernel_model(), agent.traces
-
-
-def _schedule_args(agent, first_episode, n, reset_first):
-    return (agent.gamma, agent.lam, agent.alpha, agent.tau0, agent.tauk, first_episode, n, reset_first,
-            agent.rng, agent._work, agent._q)  # fmt: skip
-
-
-#: Whether the digit floor's loop keeps the input layer's traces per state (``ferl.agents.image_traces``)
-#: where they apply; False runs the row traces that every other loop uses (the tests compare the two).
+#: Whether a loop whose states have keys (the digit floor's: its module's ``state_keys``) keeps the input
+#: layer's traces per state (``ferl.agents.image_traces``) where they apply; False runs the row traces that
+#: every other loop uses (the tests compare the two).
 IMAGE_TRACES = True
 
 
-def digit_floor_chunk(agent, env, first_episode, n, reset_first, max_steps):
-    base = env.unwrapped
+def loop_module(spec):
+    """The compiled-loop module of task ``spec`` (``ferl.tasks.Task.chunk``, a module name, imported here
+    so that the task table imports nothing above it)."""
+    return import_module(spec.chunk)
+
+
+def chunk_traces(module, agent, env):
+    """The traces the loop of ``module`` learns with: per-state traces (``ferl.agents.image_traces``) when
+    the module's states have keys (its ``state_keys``), :data:`IMAGE_TRACES` is on and they apply to the
+    learner; the learner's own otherwise."""
+    keys = getattr(module, "state_keys", None)
     traces = agent.traces
-    if IMAGE_TRACES and image_traces.applies(traces, agent.gamma, agent.lam):
-        traces = image_traces.image_traces(traces, base.active_idx.shape[0])  # the states are binary images
-    out = {"reward": np.zeros(n), "steps": np.zeros(n, dtype=np.int64), "tau": np.zeros(n)}
-    done = run_digit_floor(
-        agent.approximator.kernel_model(), traces,
-        base.next_state, base.reward_table, base.terminal_table, base.active_idx, base.active_count,
-        base.choice, base.np_random, max_steps,
-        *_schedule_args(agent, first_episode, n, reset_first), np.ones(base.active_idx.shape[2]),
-        out["reward"], out["steps"], out["tau"],
-    )  # fmt: skip
-    return done, out
-
-
-def visual_navigation_chunk(agent, env, first_episode, n, reset_first, max_steps):
-    base = env.unwrapped
-    size = base.world.obs_size
-    buffers = (np.zeros(size, np.int64), np.zeros(size), np.zeros(size, np.int64), np.zeros(size))
-    out = {
-        "reward": np.zeros(n),
-        "steps": np.zeros(n, dtype=np.int64),
-        "tau": np.zeros(n),
-        "goal": np.zeros(n, dtype=np.int64),
-        "collisions": np.zeros(n, dtype=np.int64),
-        "start_area": np.zeros(n, dtype=np.int64),
-    }
-    goal = np.array([base.goal], dtype=np.int64)
-    done = run_visual_navigation(
-        *_learner_args(agent), base.world, base.pose, goal, base.np_random, max_steps,
-        *_schedule_args(agent, first_episode, n, reset_first), *buffers,
-        out["reward"], out["steps"], out["tau"], out["goal"], out["collisions"], out["start_area"],
-    )  # fmt: skip
-    base.goal = int(goal[0])
-    return done, out
+    if keys is not None and IMAGE_TRACES and image_traces.applies(traces, agent.gamma, agent.lam):
+        traces = image_traces.image_traces(traces, keys(env.unwrapped))  # the states are binary images
+    return traces
 
 
 #: The step limit of the compiled loops for an environment without a ``TimeLimit``: none, in effect.
@@ -94,7 +70,7 @@ NO_STEP_LIMIT = np.iinfo(np.int64).max
 
 
 def _compiled_loop(env):
-    """``(chunk function, step limit)`` of the compiled loop for ``env``, or ``(None, None)``.
+    """``(compiled-loop module, step limit)`` of the compiled loop for ``env``, or ``(None, None)``.
 
     The loop runs on ``env.unwrapped`` (a paper task itself, not a subclass), below the wrappers, so it is
     used only when every wrapper is one whose effect it reproduces (``ferl.wrappers.NEUTRAL_WRAPPERS``): the
@@ -103,11 +79,11 @@ def _compiled_loop(env):
     spec = task_of_env(env.unwrapped)
     if spec is None:
         return None, None
-    run_chunk = spec.chunk_function()
+    module = loop_module(spec)
     neutral, limit = neutral_step_limit(env)
     if not neutral:
         return None, None
-    return run_chunk, NO_STEP_LIMIT if limit is None else limit
+    return module, NO_STEP_LIMIT if limit is None else limit
 
 
 def uses_compiled_loop(env) -> bool:
@@ -128,14 +104,15 @@ def load_kernels(
     after ``env.reset(seed=seed)`` (the environment's arrays exist only after a reset): pass the ``seed``
     that the following ``run`` gets, whose own first reset then starts from the same state.
     """
-    run_chunk, max_steps = _compiled_loop(env)
-    if run_chunk is None:
+    module, max_steps = _compiled_loop(env)
+    if module is None:
         return 0.0
     check_env(agent.approximator, env)
     with compiled.on_compile(on_compile or (lambda: None)):
         env.reset(seed=seed)
         start = time.perf_counter()
-        run_chunk(agent, env, agent.episodes_done, 0, False, max_steps)
+        traces = chunk_traces(module, agent, env)
+        module.run_chunk(agent, env, traces, agent.episodes_done, 0, False, max_steps)
     return time.perf_counter() - start
 
 
@@ -169,9 +146,9 @@ def run(
     every later episode does (its images, or the robot's pose and goal, drawn anew).
     """
     n_episodes = episode_count(n_episodes)
-    run_chunk, max_steps = _compiled_loop(env)
+    module, max_steps = _compiled_loop(env)
     check_env(agent.approximator, env)
-    if run_chunk is None:
+    if module is None:
         out = agent.learn(env, n_episodes, seed=None if resume else seed)
         return {k: np.array([r[k] for r in out]) for k in RECORD_KEYS}
 
@@ -187,7 +164,8 @@ def run(
         if done_total == 0 and not resume:
             env.reset(seed=seed)
         first = agent.episodes_done
-        done, out = run_chunk(agent, env, first, n, reset_first, max_steps)
+        traces = chunk_traces(module, agent, env)
+        done, out = module.run_chunk(agent, env, traces, first, n, reset_first, max_steps)
         parts.setdefault("episode", []).append(np.arange(first, first + done))
         for key, values in out.items():
             parts.setdefault(key, []).append(values[:done])
