@@ -73,8 +73,8 @@ def test_the_environment_its_step_cap_and_its_compiled_loop(name, cls, cap):
     env = gym.make(spec.env_id)
     assert tasks.task_of_env(env.unwrapped) is spec
     assert tasks.task_of_env(env) is None  # wrapped: not the task's class itself
-    run_chunk, limit = runner._compiled_loop(env)
-    assert run_chunk is tasks.load(spec.loop) and limit == cap
+    module, limit = runner._compiled_loop(env)
+    assert module is tasks.load(spec.loop) and limit == cap
     env.close()
 
 

@@ -9,7 +9,7 @@ layers and imports nothing of ferl; the layer that needs a part loads it (:func:
 
 - ``entry_point``: the environment class (``ferl.envs``);
 - ``observation_size``: N_s, an int or a function of the environment options (``ferl.envs``);
-- ``loop``: the driver of the task's compiled learning loop (``ferl.engine``);
+- ``loop``: the module of the task's compiled learning loop (``ferl.engine.loops``);
 - ``evaluation``: the module of the task's success criterion and study setting (``ferl.evaluation``;
   ``ferl.evaluation.generic`` lists what such a module provides).
 
@@ -68,7 +68,7 @@ class Task:
     gamma: float  # Table 1's discount factor
     default_episodes: int
     observation_size: str  # "module:name" of N_s: an int, or a function of the environment options
-    loop: str = ""  # "module:function" of the compiled loop's driver (ferl.engine.runner); "": none
+    loop: str = ""  # the module of the task's compiled loop (ferl.engine.loops); "": none, the Python loop
     evaluation: str = "ferl.evaluation.generic"  # the module of the task's evaluation
     tauk: float = 0.01  # Table 1's tauk of eq. 14
     method_tauk: tuple[tuple[str, float], ...] = ()  # (method, tauk) of the methods that have their own
@@ -155,7 +155,7 @@ _TABLE = (
     Task(
         "gridworld", "ferl/DigitFloor-v0", "ferl.envs.digit_floor:DigitFloorEnv", max_steps=1000, gamma=0.96,
         default_episodes=10_000, observation_size="ferl.envs.digit_floor:N_PIXELS",
-        loop="ferl.engine.runner:digit_floor_chunk", evaluation="ferl.evaluation.digit_floor", tauk=0.01,
+        loop="ferl.engine.loops.digit_floor", evaluation="ferl.evaluation.digit_floor", tauk=0.01,
         cli_options=(
             TaskOption("images-per-state", "images_per_state", "Images per digit, as in the paper.",
                        default=20),
@@ -171,7 +171,7 @@ _TABLE = (
         "robot", "ferl/VisualNavigation-v0", "ferl.envs.visual_navigation:VisualNavigationEnv",
         max_steps=2000, gamma=0.98, default_episodes=2_000,
         observation_size="ferl.envs.visual_navigation:observation_size",
-        loop="ferl.engine.runner:visual_navigation_chunk", evaluation="ferl.evaluation.visual_navigation",
+        loop="ferl.engine.loops.visual_navigation", evaluation="ferl.evaluation.visual_navigation",
         tauk=0.002, method_tauk=_SCALED_METHODS_TAUK, env_options="ferl.envs.robot_world:RobotWorldConfig",
         always_recorded=("n_goals",), record_keys=("goal", "collisions", "start_area"),
         named_record_refs=(("goal", "ferl.envs.robot_world:CORNERS"),
