@@ -1,6 +1,7 @@
 """A task made by ARCHITECTURE.md's recipe and nothing else (``tests/toy_task``): its environment module, its
-evaluation module and one entry in the task table, registered from outside ferl. Configurations, learning,
-the run's files, loading and evaluation must all take it without a line of ferl changed."""
+compiled loop module, its evaluation module and one entry in the task table, registered from outside ferl.
+Configurations, learning in the compiled loop and in ``learn``, the run's files, loading and evaluation
+must all take it without a line of ferl changed."""
 
 from __future__ import annotations
 
@@ -53,3 +54,22 @@ def test_the_toy_task_learns_writes_loads_and_evaluates(method, tmp_path):
     evaluation = evaluate_run(tmp_path / "run", 5, greedy=True)
     assert evaluation.success and evaluation.reached_fraction == 1.0
     assert np.all(evaluation.episodes["steps"] == 5)
+
+
+def test_the_engine_runs_the_toy_tasks_compiled_loop_with_the_episodes_of_learn():
+    import gymnasium as gym
+
+    from ferl.engine import run, uses_compiled_loop
+    from ferl.experiments.train import make_agent
+
+    config = resolve_config("toy-chain", "scaled-ferl", episodes=60, seed=2, hidden=8)
+    env, agent, env_seed = make_agent(config)
+    _, python_agent, _ = make_agent(config)
+    assert uses_compiled_loop(env)
+    records = run(agent, env, 60, seed=env_seed)
+    reference = python_agent.learn(gym.make(TASK.env_id), 60, seed=env_seed)
+    for key in ("reward", "steps", "tau"):
+        np.testing.assert_array_equal(records[key], [r[key] for r in reference], err_msg=key)
+    for name, value in agent.approximator.params.items():
+        np.testing.assert_array_equal(python_agent.approximator.params[name], value, err_msg=name)
+    assert records["steps"][-10:].mean() < records["steps"][:10].mean()  # it learned

@@ -70,10 +70,13 @@ def _numba_class(name):
 
 
 class _PackageStamp:
-    """Locator mix-in: the package-wide :func:`source_stamp` instead of the function's own file's hash."""
+    """Locator mix-in: the package-wide :func:`source_stamp` instead of the function's own file's hash, and
+    for a kernel outside ferl (a task or method of one's own) both: its own file can change too."""
 
     def get_source_stamp(self):
-        return source_stamp()
+        if Path(self._py_file).resolve().is_relative_to(PACKAGE_DIR):
+            return source_stamp()
+        return (source_stamp(), super().get_source_stamp())
 
 
 class _UserProvidedLocator(_PackageStamp, _numba_class("UserProvidedCacheLocator")):

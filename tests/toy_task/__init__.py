@@ -1,5 +1,5 @@
 """A task made by ARCHITECTURE.md's recipe alone (``test_toy_task.py``): ``chain.py`` is its environment,
-``evaluation.py`` its evaluation, and ``TASK`` its entry in the task table."""
+``loop.py`` its compiled loop, ``evaluation.py`` its evaluation, and ``TASK`` its entry in the task table."""
 
 from ferl.tasks import Task
 
@@ -11,6 +11,7 @@ TASK = Task(
     gamma=0.9,
     default_episodes=200,
     observation_size="toy_task.chain:observation_size",
+    loop="toy_task.loop",
     evaluation="toy_task.evaluation",
     tauk=0.05,
     title="chain",

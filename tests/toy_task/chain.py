@@ -23,10 +23,20 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ferl.compiled import kernel
+
 
 def observation_size(length: int = 6) -> int:
     """N_s: one binary input per state."""
     return int(length)
+
+
+@kernel
+def chain_step(length, state, action):
+    """``(next state, reward, terminated)``: the dynamics, of ``ChainEnv.step`` and of the compiled loop."""
+    state = max(0, state - 1) if action == 0 else state + 1
+    terminated = state == length - 1
+    return state, 1.0 if terminated else 0.0, terminated
 
 
 class ChainEnv(gym.Env):
@@ -53,6 +63,5 @@ class ChainEnv(gym.Env):
     def step(self, action):
         if not self.action_space.contains(action):
             raise ValueError(f"action must be in {self.action_space}, got {action!r}")
-        self.state = max(0, self.state - 1) if int(action) == 0 else self.state + 1
-        terminated = self.state == self.length - 1
-        return self._obs(), float(terminated), terminated, False, {}
+        self.state, reward, terminated = chain_step(self.length, self.state, int(action))
+        return self._obs(), float(reward), bool(terminated), False, {}
