@@ -237,7 +237,7 @@ def test_run_files_are_made_durable(tmp_path, monkeypatch):
 def test_sweep_takes_a_preset_by_name(tmp_path, monkeypatch):
     from pathlib import Path
 
-    from ferl.cli import _sweep_file
+    from ferl.cli.sweep import _sweep_file
     from ferl.experiments.sweep_spec import preset_path
 
     monkeypatch.chdir(tmp_path)
