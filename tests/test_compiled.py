@@ -59,7 +59,7 @@ def test_source_stamp_follows_the_kernel_sources_only(tmp_path):
     stamp = compiled.stamp_of(package)
     assert stamp == compiled.stamp_of(package)
     assert compiled.stamp_of(compiled.PACKAGE_DIR) == compiled.source_stamp()
-    (package / "cli.py").write_text("# the CLI changed\n")
+    (package / "cli" / "app.py").write_text("# the CLI changed\n")
     assert compiled.stamp_of(package) == stamp  # left out: no recompile for a CLI edit
     traces = package / "agents" / "traces.py"
     traces.write_text(traces.read_text().replace("FOLD_BELOW = 1e-3", "FOLD_BELOW = 1e-4"))
@@ -73,7 +73,7 @@ def test_package_stamp_covers_every_source_file(tmp_path):
     assert compiled.stamp_of(compiled.PACKAGE_DIR, left_out=()) == compiled.package_stamp()
     assert compiled.package_stamp() != compiled.source_stamp()
     stamp = compiled.stamp_of(package, left_out=())
-    (package / "cli.py").write_text("# the CLI changed\n")
+    (package / "cli" / "app.py").write_text("# the CLI changed\n")
     assert compiled.stamp_of(package, left_out=()) != stamp  # which code made a result: all of it counts
 
 

@@ -32,7 +32,7 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 
 #: Parts of the package that hold no compiled code and are left out of :func:`source_stamp`, so that editing
 #: a plot or the CLI does not recompile the engine. A test checks that none of them uses Numba.
-NO_COMPILED_CODE = ("analysis", "experiments", "presets", "cli.py", "__main__.py", "methods.py", "checks.py")
+NO_COMPILED_CODE = ("analysis", "experiments", "presets", "cli", "__main__.py", "methods.py", "checks.py")
 
 
 @functools.cache
