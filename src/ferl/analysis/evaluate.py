@@ -20,7 +20,7 @@ from ferl.agents.sarsa import temperature
 from ferl.evaluation.policy import RunEvaluation, play, policy
 from ferl.experiments.train import load_run
 
-__all__ = ["RunEvaluation", "evaluate_run", "play", "policy"]
+__all__ = ["RunEvaluation", "evaluate_run", "evaluation_rows", "pair_rows", "play", "policy", "summary_rows"]
 
 
 def evaluate_run(run, episodes=100, *, greedy=False, seed=0) -> RunEvaluation:
@@ -37,6 +37,61 @@ def evaluate_run(run, episodes=100, *, greedy=False, seed=0) -> RunEvaluation:
     return evaluation.evaluate_policy(approximator, env, config.task, tau, episodes, seed)
 
 
+def _steps(value):
+    return "-" if value is None or value != value else f"{value:.1f}"
+
+
 def evaluation_rows(evaluation: RunEvaluation) -> list[tuple[str, str]]:
-    """The task's own lines of ``ferl evaluate``'s table for ``evaluation``."""
-    return tasks.task(evaluation.task).evaluation_module.evaluation_rows(evaluation)
+    """The lines of ``ferl evaluate``'s table for ``evaluation``: the policy, the played episodes, and the
+    task's own lines (its evaluation module's ``evaluation_rows``)."""
+    played = len(evaluation.episodes["steps"])
+    tau = evaluation.tau
+    policy = "greedy (argmax Q)" if tau == 0.0 else f"softmax at the final temperature tau = {tau:.4g}"
+    rows = [("policy", policy), ("episodes played", str(played))]
+    rows.append(("reached the goal", f"{evaluation.reached_fraction:.1%}" if played else "-"))
+    rows.append(("mean steps to the goal (episodes that reached it)", _steps(evaluation.mean_steps_to_goal)))
+    return rows + tasks.task(evaluation.task).evaluation_module.evaluation_rows(evaluation)
+
+
+#: The columns of :func:`pair_rows`.
+PAIR_COLUMNS = ("pair", "from centre", "steps", "episodes", "reached", "mean steps")
+
+
+def pair_rows(evaluation: RunEvaluation) -> list[tuple[str, ...]]:
+    """One row of :data:`PAIR_COLUMNS` per (start area, goal) pair of ``evaluation`` (none for a task
+    without pairs)."""
+    return [
+        (p["pair"], "reached" if p["from_centre_reached"] else "not reached", str(p["from_centre_steps"]),
+         str(p["episodes"]), str(p["reached"]), _steps(p["mean_steps_reached"]))
+        for p in evaluation.pairs
+    ]  # fmt: skip
+
+
+def summary_rows(summary: dict, out) -> list[tuple[str, str]]:
+    """The lines of the table that ``ferl train`` prints for a finished run's ``summary`` (``run.json``)
+    written into ``out``: the learning, the task's criterion (its evaluation module's ``summary_rows``),
+    the learned scale, divergence and times."""
+    rows = [
+        ("method", summary["config"]["method"]),
+        ("episodes", f"{summary['episodes_done']}"),
+        ("total steps", f"{summary['total_steps']}"),
+        ("mean reward (last 100 episodes)", f"{summary['final_mean_reward']:.4f}"),
+        ("mean steps (last 100 episodes)", f"{summary['final_mean_steps']:.2f}"),
+    ]
+    rows += tasks.task(summary["config"]["task"]).evaluation_module.summary_rows(summary)
+    if "final_scale" in summary:
+        rows.append(
+            ("learned Z at the end", f"{summary['final_scale']:.4g} (from {summary['config']['scale']:g})")
+        )
+    if summary["diverged"]:
+        rows.append(("DIVERGED in episode", str(summary["diverged_episode"])))
+    wall = summary["wall_seconds"]
+    rows.append(("learning time", f"{wall:.2f} s ({summary['total_steps'] / max(wall, 1e-9):,.0f} steps/s)"))
+    if "kernel_load_seconds" in summary:
+        load = summary["kernel_load_seconds"]
+        rows.append(
+            ("compiled kernels loaded in", f"{load:.2f} s (before learning; compiled once, then cached)")
+        )
+    rows.append(("data", summary["data_source"]))
+    rows.append(("results", str(out)))
+    return rows

@@ -5,7 +5,8 @@ and shows the outcome.
   interruptions (exit status 130 or 143);
 - :mod:`ferl.cli.options`: the options several commands share;
 - :mod:`ferl.cli.train`: ``ferl train TASK``, one command per task of the table of tasks;
-- :mod:`ferl.cli.sweep`: ``ferl sweep`` and ``ferl reproduce TASK``; :mod:`ferl.cli.report`: ``ferl report``;
+- :mod:`ferl.cli.sweep`: ``ferl sweep``; :mod:`ferl.cli.report`: ``ferl report``;
+- :mod:`ferl.cli.reproduce`: ``ferl reproduce TASK``, one command per task with a shipped preset;
 - :mod:`ferl.cli.evaluate`: ``ferl evaluate`` and ``ferl animate``;
 - :mod:`ferl.cli.bench`: ``ferl bench``.
 """
@@ -13,7 +14,7 @@ and shows the outcome.
 from __future__ import annotations
 
 # The command modules add their commands to the app when imported, in the order ``ferl --help`` lists them.
-from ferl.cli import bench, sweep, report, evaluate, train  # noqa: F401  # isort: skip
+from ferl.cli import bench, sweep, report, evaluate, train, reproduce  # noqa: F401  # isort: skip
 from ferl.cli.app import app
 from ferl.cli.train import COMPILING
 

@@ -6,51 +6,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
-import numpy as np
 import typer
 from rich.markup import escape
 from rich.table import Table
 
+from ferl import tasks
 from ferl.cli.app import app, console, fail, say
 
-
-def _animate_start(case, start, goal):
-    """``(start area or None, goal corner or None)`` from ``--case`` or ``--start`` / ``--goal``."""
-    from ferl.envs.robot_world import CORNERS, START_AREAS
-
-    if case is not None and (start is not None or goal is not None):
-        fail("give either --case or --start/--goal, not both")
-    if case is not None:
-        parts = case.split("->")
-        if len(parts) != 2:
-            fail(f"--case must look like S->NE (start area->goal corner), got {case!r}")
-        start, goal = (p.strip() for p in parts)
-    if start is not None and start.upper() not in START_AREAS:
-        fail(f"unknown start area {start!r} (choose from {', '.join(START_AREAS)})")
-    if goal is not None and goal.upper() not in CORNERS:
-        fail(f"unknown goal corner {goal!r} (choose from {', '.join(CORNERS)})")
-    return (start.upper() if start else None), (goal.upper() if goal else None)
-
-
-def _record_from(env, policy, path, options, seed, max_steps):
-    """:func:`ferl.envs.visual_navigation.record_episode` with reset options (a start pose, a goal)."""
-    from ferl.envs.visual_navigation import save_episode_animation
-
-    obs, _ = env.reset(seed=seed, options=options)
-    frames = [env.render()]
-    steps, terminated, truncated, total = 0, False, False, 0.0
-    while steps < max_steps and not (terminated or truncated):
-        obs, reward, terminated, truncated, _ = env.step(policy(obs))
-        total += float(reward)
-        steps += 1
-        frames.append(env.render())
-    fps = env.metadata.get("render_fps", 10)
-    return {
-        "steps": steps,
-        "return": total,
-        "terminated": terminated,
-        "path": save_episode_animation(frames, path, fps),
-    }
+#: ``ferl animate --max-steps``: the longest step cap of the tasks of the table.
+_STEP_CAP = max(t.max_steps for t in tasks.TASKS.values())
 
 
 @app.command()
@@ -84,17 +48,13 @@ def animate(
     seed: Annotated[
         int, typer.Option(min=0, help="Episode seed (wheel noise; start and goal when not given).")
     ] = 0,
-    max_steps: Annotated[int, typer.Option(min=0, help="Stop the episode after this many steps.")] = 2000,
+    max_steps: Annotated[
+        int, typer.Option(min=0, help="Stop the episode after this many steps.")
+    ] = _STEP_CAP,
 ):
     """Record the end-of-learning policy of a finished robot run as an animation of one episode."""
-    import gymnasium as gym
-
-    from ferl.agents.sarsa import softmax_sample, temperature
-    from ferl.envs.robot_world import CORNERS
-    from ferl.envs.visual_navigation import record_episode
-    from ferl.evaluation.robot_paths import FACING_WALL, start_area_centre
+    from ferl.analysis.animate import animate_episode, animated_tasks, episode_start, load_for_animation
     from ferl.experiments import results
-    from ferl.experiments.train import load_run
 
     if not run_dir.is_dir():
         fail(f"{run_dir}: no such run directory")
@@ -104,54 +64,33 @@ def animate(
         task = results.read_run(run_dir)["config"]["task"]
     except (ValueError, KeyError, OSError) as exc:
         fail(f"{run_dir}: cannot read {results.RUN_FILE}: {exc}")
-    if task != "robot":
-        fail(f"{run_dir}: not a robot run (task {task!r}); ferl animate shows the robot task only")
-    area, corner = _animate_start(case, start, goal)
+    shown = animated_tasks()
+    if task not in shown:
+        what = " or ".join(shown)
+        fail(f"{run_dir}: not a {what} run (task {task!r}); ferl animate shows the {what} task only")
+    try:
+        start_at = episode_start(task, case, start, goal)
+    except ValueError as exc:
+        fail(exc)
     if out.suffix.lower() not in (".gif", ".mp4"):
         fail(f"--out must end in .gif or .mp4, got {str(out)!r}")
     try:
-        stored = load_run(run_dir)
-        env = gym.make("ferl/VisualNavigation-v0", render_mode="rgb_array", **stored.config.env_kwargs)
+        stored, env = load_for_animation(run_dir)
     except (ValueError, OSError, KeyError) as exc:
         fail(f"{run_dir}: cannot load the run: {exc}")
-    approximator = stored.approximator
-    # The end-of-learning softmax policy, as for Figure 8 (see ferl.evaluation.robot_paths).
-    tau = temperature(stored.config.tau0, stored.config.tauk, stored.summary["episodes_done"])
-    rng = np.random.default_rng(seed)
-
-    def policy(obs):
-        return int(softmax_sample(approximator.values(obs), tau, rng))
-
     try:
-        if area is None and corner is None:
-            outcome = record_episode(env, policy, out, seed=seed, max_steps=max_steps)
-        else:
-            options = {}
-            if area is not None:
-                x, y = start_area_centre(env.unwrapped.world, area)
-                options["pose"] = (x, y, FACING_WALL[area])
-            if corner is not None:
-                options["goal"] = corner
-            outcome = _record_from(env, policy, out, options, seed, max_steps)
+        outcome = animate_episode(stored, env, out, start_at, seed=seed, max_steps=max_steps)
     except (ValueError, ImportError, OSError) as exc:
         fail(exc)
-    finally:
-        env.close()
-    where = f"the centre of start area {area}, facing the wall" if area else "a random start"
-    goal_name = CORNERS[int(env.unwrapped.goal)]
     steps = outcome["steps"]
     result = (
         f"reached in {steps} steps" if outcome["terminated"] else f"not reached (stopped after {steps} steps)"
     )
     say(f"animation written: {outcome['path']}")
-    say(f"episode from {where} to goal {goal_name}: {result}")
+    say(f"episode {outcome['description']}: {result}")
 
 
 # --- ferl evaluate ----------------------------------------------------------------------------------
-
-
-def _fmt_steps(value):
-    return "-" if value is None or value != value else f"{value:.1f}"
 
 
 @app.command()
@@ -165,7 +104,7 @@ def evaluate(
 ):
     """Play a learned run's policy without learning: its success criterion, steps to the goal and, for the
     robot, every start area and goal pair."""
-    from ferl.analysis.evaluate import evaluate_run, evaluation_rows
+    from ferl.analysis.evaluate import PAIR_COLUMNS, evaluate_run, evaluation_rows, pair_rows
     from ferl.experiments import results
 
     if not run_dir.is_dir():
@@ -177,22 +116,13 @@ def evaluate(
     except (ValueError, OSError, KeyError, TypeError) as exc:
         fail(f"{run_dir}: cannot evaluate the run: {exc}")
     table = Table(title=f"evaluation of {escape(str(run_dir))}", show_header=False)
-    policy = "greedy (argmax Q)" if ev.tau == 0.0 else f"softmax at the final temperature tau = {ev.tau:.4g}"
-    rows = [("policy", policy), ("episodes played", str(len(ev.episodes["steps"])))]
-    rows.append(("reached the goal", f"{ev.reached_fraction:.1%}" if len(ev.episodes["steps"]) else "-"))
-    rows.append(("mean steps to the goal (episodes that reached it)", _fmt_steps(ev.mean_steps_to_goal)))
-    rows += evaluation_rows(ev)
-    for key, value in rows:
+    for key, value in evaluation_rows(ev):
         table.add_row(key, value)
     console.print(table)
     if ev.pairs:
         pairs = Table(title="start area -> goal")
-        for col in ("pair", "from centre", "steps", "episodes", "reached", "mean steps"):
+        for col in PAIR_COLUMNS:
             pairs.add_column(col, justify="right")
-        for p in ev.pairs:
-            centre = "reached" if p["from_centre_reached"] else "not reached"
-            pairs.add_row(
-                p["pair"], centre, str(p["from_centre_steps"]),
-                str(p["episodes"]), str(p["reached"]), _fmt_steps(p["mean_steps_reached"]),
-            )  # fmt: skip
+        for row in pair_rows(ev):
+            pairs.add_row(*row)
         console.print(pairs)

@@ -48,14 +48,20 @@ def names_in_words(names):
     return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
 
 
+def either_of(values):
+    """'1', '1 or 2', '1, 2, 3 or 4'."""
+    words = [str(v) for v in values]
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " or " + words[-1]
+
+
 def per_method(values):
     """'0.01 scaled-ferl, 0.002 ferl, ...' from a dict by method name, equal values grouped:
-    '0.01 scaled-ferl and scaled-eerl, 0.002 the others'."""
+    '0.01 scaled-ferl and scaled-eerl, 0.002 the others'; '0.01' when all are equal."""
     by_value = {}
     for name, value in values.items():
         by_value.setdefault(value, []).append(name)
     if len(by_value) == 1:
-        return f"{next(iter(by_value)):g} for all"
+        return f"{next(iter(by_value)):g}"
     (common, _), *_ = sorted(by_value.items(), key=lambda kv: -len(kv[1]))
     parts = [f"{v:g} {names_in_words(names)}" for v, names in by_value.items() if v != common]
     return ", ".join([*parts, f"{common:g} the others"])

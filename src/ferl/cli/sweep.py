@@ -1,5 +1,5 @@
-"""``ferl sweep`` and ``ferl reproduce TASK``: many runs of a sweep file or of a shipped preset, on a local
-process pool or on Ray, resumed by running the same command again."""
+"""``ferl sweep``: the runs of a sweep file or of a shipped preset, on a local process pool or on Ray,
+resumed by running the same command again (``ferl reproduce TASK`` runs its presets the same way)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from ferl import methods as methods_
-from ferl.cli.app import app, console, err_console, exit_interrupted, fail, reproduce_app, say
+from ferl.cli.app import app, console, err_console, exit_interrupted, fail, say
 from ferl.cli.options import (
     AddressOpt,
     Backend,
@@ -176,130 +175,3 @@ def _confirm_size(n_runs, source, yes):
         raise ValueError(
             f"{source}: {n_runs:,} runs, more than {CONFIRM_ABOVE:,}; pass --yes to run them all"
         )
-
-
-def _reproduce(preset, quick, runs, episodes, methods, out, jobs, backend, address, progress, yes=False,
-               extended=False, only=None):  # fmt: skip
-    from ferl.cli.report import write_report
-    from ferl.experiments.sweep import preset_path
-
-    if quick and extended:
-        fail("give --quick or --extended, not both (the extended study has no quick form)")
-    name = f"{preset}-quick" if quick else f"{preset}-extended" if extended else preset
-    method_list = parse_methods(methods)
-    try:
-        configs = _sweep_configs(
-            preset_path(name), only, yes, runs=runs, episodes=episodes, methods=method_list
-        )
-    except ValueError as exc:
-        fail(exc)
-    out = out or Path("results") / name
-    outcome = _execute_sweep(configs, out, jobs, backend, address, progress)
-    if outcome.done or outcome.skipped:
-        write_report(out)
-    if not outcome.ok:
-        raise typer.Exit(code=1)
-
-
-MethodsOpt = Annotated[
-    str | None,
-    typer.Option(
-        help=f"Comma list of methods, e.g. scaled-ferl,ferl (of {', '.join(methods_.METHODS)}).",
-        show_default="the preset's: the paper's three; --extended: the four new ones",
-    ),
-]
-QuickOpt = Annotated[bool, typer.Option("--quick", help="The reduced preset (<name>-quick.toml): minutes.")]
-ExtendedOpt = Annotated[
-    bool,
-    typer.Option(
-        "--extended",
-        help="The new methods ("
-        + ", ".join(m for m in methods_.METHODS if m not in methods_.PAPER_METHODS)
-        + ") in the same study (<name>-extended.toml); compare with the paper's by the same --out.",
-    ),
-]
-
-
-def _preset_default(preset, what):
-    """``"50000; quick: 6000"``: the number of runs or episodes of a shipped preset and of its quick form."""
-    from ferl.experiments.sweep_spec import preset_path, read_sweep_spec
-
-    specs = [read_sweep_spec(preset_path(name)) for name in (preset, f"{preset}-quick")]
-    full, quick = (spec.episodes if what == "episodes" else len(spec.seeds) for spec in specs)
-    return f"{full}; quick: {quick}"
-
-
-def _runs_opt(preset):
-    return typer.Option(
-        min=1, help="Runs (seeds 0..N-1) per setting.", show_default=_preset_default(preset, "runs")
-    )
-
-
-@reproduce_app.command("gridworld")
-def reproduce_gridworld(
-    quick: QuickOpt = False,
-    extended: ExtendedOpt = False,
-    runs: Annotated[int | None, _runs_opt("gridworld")] = None,
-    episodes: Annotated[
-        int | None,
-        typer.Option(
-            min=1,
-            help="Learning episodes per run (the paper ran past 25,000).",
-            show_default=_preset_default("gridworld", "episodes"),
-        ),
-    ] = None,
-    methods: MethodsOpt = None,
-    out: SweepOutOpt = None,
-    jobs: JobsOpt = None,
-    backend: BackendOpt = Backend.local,
-    address: AddressOpt = None,
-    progress: ProgressOpt = True,
-    yes: YesOpt = False,
-    only: OnlyOpt = None,
-):
-    """Digit floor study (section 3.1): 3 methods x 9 exploration schedules x 20 runs, then the report
-    (--extended: the 4 new methods, 720 runs)."""
-    _reproduce(
-        "gridworld",
-        quick,
-        runs,
-        episodes,
-        methods,
-        out,
-        jobs,
-        backend,
-        address,
-        progress,
-        yes,
-        extended,
-        only,
-    )
-
-
-@reproduce_app.command("robot")
-def reproduce_robot(
-    quick: QuickOpt = False,
-    extended: ExtendedOpt = False,
-    runs: Annotated[int | None, _runs_opt("robot")] = None,
-    episodes: Annotated[
-        int | None,
-        typer.Option(
-            min=1,
-            help="Learning episodes per run (the paper does not say; see robot.toml).",
-            show_default=_preset_default("robot", "episodes"),
-        ),
-    ] = None,
-    methods: MethodsOpt = None,
-    out: SweepOutOpt = None,
-    jobs: JobsOpt = None,
-    backend: BackendOpt = Backend.local,
-    address: AddressOpt = None,
-    progress: ProgressOpt = True,
-    yes: YesOpt = False,
-    only: OnlyOpt = None,
-):
-    """Robot navigation study (section 3.2): 1-4 goals x 3 methods x 10 runs, then the report
-    (--extended: the 4 new methods with 1 and 4 goals, 80 runs)."""
-    _reproduce(
-        "robot", quick, runs, episodes, methods, out, jobs, backend, address, progress, yes, extended, only
-    )

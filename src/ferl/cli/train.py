@@ -1,8 +1,15 @@
-"""``ferl train TASK``: one learning run of a task of the table of tasks, its progress and its summary."""
+"""``ferl train TASK``: one learning run of a task of the table of tasks (``ferl.tasks.TASKS``), its
+progress and its summary.
+
+Every task of the table gets its command, built by :func:`train_command` from the learning options that all
+tasks share, with the task's defaults (episodes, gamma, tauk), and the task's own environment options
+(``Task.cli_options``).
+"""
 
 from __future__ import annotations
 
 import enum
+import inspect
 from functools import partial
 from pathlib import Path
 from typing import Annotated
@@ -13,6 +20,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from ferl import methods as methods_
 from ferl import tasks
 from ferl.approximators.base import PAPER_WEIGHT_INIT_STD
 from ferl.cli.app import console, exit_interrupted, fail, say, train_app
@@ -36,26 +44,12 @@ from ferl.cli.options import (
     TracesOpt,
     TraceType,
     WeightInitOpt,
+    either_of,
     method_list,
     per_method,
     scale_value,
 )  # fmt: skip
-from ferl.experiments.config import GRIDWORLD_DEFAULT_TAUK, ROBOT_TAUK
 from ferl.experiments.interrupts import raise_on_sigterm
-
-
-def _train_help(docstring):
-    """A ``ferl train`` command's help: its docstring, then the methods of ferl.methods with their summary."""
-    return f"{docstring}\n\nMethods: {method_list()}."
-
-
-def _tauk_opt(default):
-    return typer.Option(help="Temperature discount rate tauk (eq. 14).", show_default=default)
-
-
-def _gamma_opt(task):
-    return typer.Option(help="Discount factor gamma.", show_default=f"Table 1: {tasks.task(task).gamma:g}")
-
 
 COMPILING = "compiling the learning loop (once, ~20 s)..."
 
@@ -141,85 +135,12 @@ def _run_and_report(config, out, progress, overwrite=False, resume=False):
 
 
 def _print_summary(summary, out):
+    from ferl.analysis.evaluate import summary_rows
+
     table = Table(title="run summary", show_header=False)
-    rows = [
-        ("method", summary["config"]["method"]),
-        ("episodes", f"{summary['episodes_done']}"),
-        ("total steps", f"{summary['total_steps']}"),
-        ("mean reward (last 100 episodes)", f"{summary['final_mean_reward']:.4f}"),
-        ("mean steps (last 100 episodes)", f"{summary['final_mean_steps']:.2f}"),
-    ]
-    if "greedy_optimal_fraction" in summary:
-        rows.append(("success (greedy optimal for all 160 images)", str(summary["success"])))
-        rows.append(("greedy optimal fraction", f"{summary['greedy_optimal_fraction']:.3f}"))
-    if "failed_pairs" in summary:
-        failed = ", ".join(summary["failed_pairs"]) or "none"
-        rows.append(("success (every start area and goal learned)", str(summary["success"])))
-        rows.append(("unlearned start->goal pairs", failed))
-        rows.append(("final policy solves, from area centres", f"{summary['policy_success_fraction']:.2f}"))
-    if "final_scale" in summary:
-        rows.append(
-            ("learned Z at the end", f"{summary['final_scale']:.4g} (from {summary['config']['scale']:g})")
-        )
-    if summary["diverged"]:
-        rows.append(("DIVERGED in episode", str(summary["diverged_episode"])))
-    wall = summary["wall_seconds"]
-    rows.append(("learning time", f"{wall:.2f} s ({summary['total_steps'] / max(wall, 1e-9):,.0f} steps/s)"))
-    if "kernel_load_seconds" in summary:
-        load = summary["kernel_load_seconds"]
-        rows.append(
-            ("compiled kernels loaded in", f"{load:.2f} s (before learning; compiled once, then cached)")
-        )
-    rows.append(("data", summary["data_source"]))
-    rows.append(("results", str(out)))
-    for key, value in rows:
+    for key, value in summary_rows(summary, out):
         table.add_row(escape(key), escape(value))
     console.print(table)
-
-
-@train_app.command(
-    "gridworld",
-    help=_train_help("The digit floor gridworld (section 2.4) with the Table 1 settings of METHOD."),
-)
-def train_gridworld(
-    method: MethodOpt = Method.scaled_ferl,
-    tau0: Tau0Opt = None,
-    tauk: Annotated[float | None, _tauk_opt(f"{GRIDWORLD_DEFAULT_TAUK:g}")] = None,
-    episodes: Annotated[int, typer.Option(help="Learning episodes.")] = 10_000,
-    seed: SeedOpt = 0,
-    out: OutOpt = None,
-    alpha: AlphaOpt = None,
-    gamma: Annotated[float | None, _gamma_opt("gridworld")] = None,
-    lam: LamOpt = None,
-    hidden: HiddenOpt = None,
-    scale: ScaleOpt = None,
-    scale_alpha: ScaleAlphaOpt = None,
-    dtype: DtypeOpt = Dtype.float64,
-    bias_init_std: BiasOpt = 0.0,
-    weight_init_std: WeightInitOpt = PAPER_WEIGHT_INIT_STD,
-    traces: TracesOpt = TraceType.accumulating,
-    images_per_state: Annotated[int, typer.Option(help="Images per digit, as in the paper.")] = 20,
-    mnist: Annotated[
-        Path | None,
-        typer.Option(
-            help="MNIST IDX directory/file or mnist.npz.",
-            show_default="$FERL_MNIST, else the first 1000 MNIST training images shipped with ferl",
-        ),
-    ] = None,
-    progress: ProgressOpt = True,
-    overwrite: OverwriteOpt = False,
-    resume: ResumeOpt = False,
-):
-    """The digit floor gridworld (section 2.4) with the Table 1 settings of METHOD."""
-    env_kwargs = {"images_per_state": images_per_state}
-    if mnist is not None:
-        env_kwargs["mnist_path"] = str(mnist)
-    settings = dict(episodes=episodes, seed=seed, tau0=tau0, tauk=tauk, alpha=alpha, gamma=gamma, lam=lam)
-    settings.update(
-        hidden=hidden, scale=scale, scale_alpha=scale_alpha, dtype=dtype, bias_init_std=bias_init_std
-    )
-    settings.update(weight_init_std=weight_init_std, traces=traces.value)
-    _resolve_and_train("gridworld", method, settings, env_kwargs, out, progress, overwrite, resume)
 
 
 def _resolve_and_train(task, method, settings, env_kwargs, out, progress, overwrite, resume):
@@ -233,49 +154,103 @@ def _resolve_and_train(task, method, settings, env_kwargs, out, progress, overwr
     _run_and_report(config, out, progress, overwrite, resume)
 
 
-class CollisionRule(enum.StrEnum):
-    slide = "slide"
-    stay = "stay"
+# --- the commands, one per task ---------------------------------------------------------------------
 
 
-@train_app.command(
-    "robot",
-    help=_train_help(
-        "The robot visual navigation task (section 2.5) with G goals and the paper's settings of METHOD."
-    ),
+def _option(name, annotation, default):
+    return inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, annotation=annotation, default=default)
+
+
+def _learning_options(task):
+    """The options of every ``ferl train TASK``, with ``task``'s defaults: ``(name, annotation, default)``."""
+    tauk = per_method({name: task.default_tauk(name) for name in methods_.METHODS})
+    tauk_help = typer.Option(help="Temperature discount rate tauk (eq. 14).", show_default=tauk)
+    gamma_help = typer.Option(help="Discount factor gamma.", show_default=f"Table 1: {task.gamma:g}")
+    return [
+        ("method", MethodOpt, Method(next(iter(methods_.METHODS)))),
+        ("tau0", Tau0Opt, None),
+        ("tauk", Annotated[float | None, tauk_help], None),
+        ("episodes", Annotated[int, typer.Option(help="Learning episodes.")], task.default_episodes),
+        ("seed", SeedOpt, 0),
+        ("out", OutOpt, None),
+        ("alpha", AlphaOpt, None),
+        ("gamma", Annotated[float | None, gamma_help], None),
+        ("lam", LamOpt, None),
+        ("hidden", HiddenOpt, None),
+        ("scale", ScaleOpt, None),
+        ("scale_alpha", ScaleAlphaOpt, None),
+        ("dtype", DtypeOpt, Dtype.float64),
+        ("bias_init_std", BiasOpt, 0.0),
+        ("weight_init_std", WeightInitOpt, PAPER_WEIGHT_INIT_STD),
+        ("traces", TracesOpt, TraceType.accumulating),
+    ]
+
+
+#: The options of every ``ferl train TASK`` after the task's own: how the run is shown and kept.
+RUN_OPTIONS = (
+    ("progress", ProgressOpt, True),
+    ("overwrite", OverwriteOpt, False),
+    ("resume", ResumeOpt, False),
 )
-def train_robot(
-    goals: Annotated[int, typer.Option("--goals", "-g", help="Number of goal corners G (1-4).")] = 1,
-    method: MethodOpt = Method.scaled_ferl,
-    tau0: Tau0Opt = None,
-    tauk: Annotated[float | None, _tauk_opt(per_method(ROBOT_TAUK))] = None,
-    episodes: Annotated[int, typer.Option(help="Learning episodes.")] = 2_000,
-    seed: SeedOpt = 0,
-    out: OutOpt = None,
-    alpha: AlphaOpt = None,
-    gamma: Annotated[float | None, _gamma_opt("robot")] = None,
-    lam: LamOpt = None,
-    hidden: HiddenOpt = None,
-    scale: ScaleOpt = None,
-    scale_alpha: ScaleAlphaOpt = None,
-    dtype: DtypeOpt = Dtype.float64,
-    bias_init_std: BiasOpt = 0.0,
-    weight_init_std: WeightInitOpt = PAPER_WEIGHT_INIT_STD,
-    traces: TracesOpt = TraceType.accumulating,
-    collision_rule: Annotated[
-        CollisionRule, typer.Option(help="Slide along walls and blocks, or stay in place.")
-    ] = CollisionRule.slide,
-    progress: ProgressOpt = True,
-    overwrite: OverwriteOpt = False,
-    resume: ResumeOpt = False,
-):
-    """The robot visual navigation task (section 2.5) with G goals and the paper's settings of METHOD."""
-    if isinstance(goals, bool) or goals not in (1, 2, 3, 4):
-        fail(f"--goals must be 1, 2, 3 or 4, got {goals}")
-    settings = dict(episodes=episodes, seed=seed, tau0=tau0, tauk=tauk, alpha=alpha, gamma=gamma, lam=lam)
-    settings.update(
-        hidden=hidden, scale=scale, scale_alpha=scale_alpha, dtype=dtype, bias_init_std=bias_init_std
-    )
-    settings.update(weight_init_std=weight_init_std, traces=traces.value)
-    env_kwargs = {"n_goals": goals, "collision_rule": collision_rule.value}
-    _resolve_and_train("robot", method, settings, env_kwargs, out, progress, overwrite, resume)
+
+
+def _task_option(option):
+    """``(name, annotation, default)`` of a task's environment option (a ``ferl.tasks.TaskOption``): a string
+    option with choices is a choice of them; an int option with choices is checked by :func:`_env_kwargs`."""
+    names = [f"--{option.flag}", *([f"-{option.short}"] if option.short else [])]
+    given = {"show_default": option.show_default} if option.show_default is not None else {}
+    kind = option.type if option.default is not None else option.type | None
+    default = option.default
+    if option.choices and option.type is str:
+        kind = enum.StrEnum(option.flag.title().replace("-", ""), {c: c for c in option.choices})
+        default = None if default is None else kind(default)
+    annotation = Annotated[kind, typer.Option(*names, help=option.help, **given)]
+    return option.flag.replace("-", "_"), annotation, default
+
+
+def _env_kwargs(task, given):
+    """The environment options (``gym.make`` keywords) of ``task`` from the command's ``given`` options,
+    which loses them; an option not given and without a default is left to the environment."""
+    env_kwargs = {}
+    for option in task.cli_options:
+        value = given.pop(option.flag.replace("-", "_"))
+        if isinstance(value, enum.Enum | Path):  # a choice, or a path: what run.json records
+            value = value.value if isinstance(value, enum.Enum) else str(value)
+        if option.choices and (isinstance(value, bool) or value not in option.choices):
+            fail(f"--{option.flag} must be {either_of(option.choices)}, got {value}")
+        if value is not None:
+            env_kwargs[option.env_kwarg] = value
+    return env_kwargs
+
+
+def train_help(task):
+    """A ``ferl train TASK`` command's help: the task's summary and the methods of ferl.methods."""
+    sentence = task.summary
+    if not sentence.endswith("."):
+        sentence += f"{' and' if ' with ' in sentence else ' with'} the paper's settings of METHOD."
+    return f"{sentence}\n\nMethods: {method_list()}."
+
+
+def train_command(task):
+    """The function of ``ferl train TASK`` for ``task`` (a ``ferl.tasks.Task``), its signature the options
+    (typer reads them from it)."""
+    options = [*_learning_options(task), *map(_task_option, task.cli_options), *RUN_OPTIONS]
+    names = [name for name, _, _ in options]
+    if len(set(names)) != len(names):
+        raise ValueError(f"task {task.name!r}: an environment option has the name of a learning option")
+
+    def command(**given):
+        env_kwargs = _env_kwargs(task, given)
+        method, out = given.pop("method"), given.pop("out")
+        run = [given.pop(name) for name, _, _ in RUN_OPTIONS]
+        settings = dict(given, traces=given["traces"].value)
+        _resolve_and_train(task.name, method, settings, env_kwargs, out, *run)
+
+    command.__name__ = command.__qualname__ = f"train_{task.name.replace('-', '_')}"
+    command.__doc__ = train_help(task).split("\n\n")[0]
+    command.__signature__ = inspect.Signature([_option(*o) for o in options])
+    return command
+
+
+for _task in tasks.TASKS.values():
+    train_app.command(_task.name, help=train_help(_task))(train_command(_task))

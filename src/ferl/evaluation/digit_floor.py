@@ -6,16 +6,17 @@ temperature schedule of eq. 14, as in the generic evaluation.
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 
 import numpy as np
 
-from ferl.envs.digit_floor import GOAL_DIGIT, OPTIMAL_ACTION
+from ferl.envs.digit_floor import GOAL_DIGIT, OPTIMAL_ACTION, DigitFloorEnv
 from ferl.evaluation.generic import setting, setting_label, setting_order
 from ferl.evaluation.policy import Evaluation, RunEvaluation, play
 
 __all__ = ["evaluate_greedy", "evaluate_learning", "evaluate_policy", "evaluation_rows", "setting",
-           "setting_label", "setting_order"]  # fmt: skip
+           "setting_label", "setting_order", "summary_rows", "benchmark_cases"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -80,3 +81,19 @@ def evaluation_rows(evaluation) -> list[tuple[str, str]]:
         (f"success (greedy optimal for all {evaluation.n_checked} images)", str(evaluation.success)),
         ("greedy optimal fraction", f"{evaluation.greedy_optimal_fraction:.3f}"),
     ]
+
+
+def summary_rows(summary: dict) -> list[tuple[str, str]]:
+    """Section 3.1's criterion of a finished run (:func:`evaluate_learning`), for ``ferl train``'s table."""
+    default = inspect.signature(DigitFloorEnv).parameters["images_per_state"].default
+    per_state = summary["config"].get("env_kwargs", {}).get("images_per_state", default)
+    n_images = per_state * len(OPTIMAL_ACTION)  # every image of every non-goal state
+    return [
+        (f"success (greedy optimal for all {n_images} images)", str(summary["success"])),
+        ("greedy optimal fraction", f"{summary['greedy_optimal_fraction']:.3f}"),
+    ]
+
+
+def benchmark_cases(task, values) -> list[tuple[str, int, dict]]:
+    """``ferl bench``: 3000 episodes of the paper's digit floor (most of them short, once learned)."""
+    return [(task.title, 3000, {})]

@@ -10,6 +10,13 @@ A task's evaluation module (``ferl.tasks.Task.evaluation``) provides:
     task's success criterion for it (``ferl evaluate``).
 ``evaluation_rows(evaluation) -> list[tuple[str, str]]``
     the task's own lines of ``ferl evaluate``'s table.
+``summary_rows(summary) -> list[tuple[str, str]]``
+    the task's own lines of the summary table that ``ferl train TASK`` prints, from a finished run's
+    summary (what ``evaluate_learning`` added to it).
+``benchmark_cases(task, values) -> list[tuple[str, int, dict]]``
+    what ``ferl bench`` times of the task: ``(label, episodes, env_kwargs)`` per case; ``values`` are the
+    values of the task's int options with choices that ``ferl bench`` was given (``{flag: [value, ...]}``;
+    an option not given: the cases' own).
 ``setting(config) -> tuple``, ``setting_label(value) -> str``, ``setting_order(value) -> tuple``
     the setting of the task that a study of it varies, read from a run's recorded ``config``, in words and
     in the paper's order (reports group runs by it).
@@ -39,6 +46,10 @@ def evaluation_rows(evaluation) -> list[tuple[str, str]]:
     return []
 
 
+def summary_rows(summary: dict) -> list[tuple[str, str]]:
+    return []
+
+
 def setting(config: dict) -> tuple:
     """The temperature schedule of eq. 14, ``(tau0, tauk)``."""
     return (float(config["tau0"]), float(config["tauk"]))
@@ -51,3 +62,8 @@ def setting_label(value: tuple) -> str:
 def setting_order(value: tuple) -> tuple:
     """tau0 ascending, then tauk descending (the paper's order of Figure 4 and Table 2)."""
     return (value[0], -value[1])
+
+
+def benchmark_cases(task, values) -> list[tuple[str, int, dict]]:
+    """One case: 100 episodes of the environment's defaults."""
+    return [(task.title or task.name, 100, {})]

@@ -132,6 +132,64 @@ def evaluation_rows(evaluation) -> list[tuple[str, str]]:
     ]
 
 
+def summary_rows(summary: dict) -> list[tuple[str, str]]:
+    """Section 3.2's criterion of a finished run (:func:`evaluate_learning`), for ``ferl train``'s table."""
+    return [
+        ("success (every start area and goal learned)", str(summary["success"])),
+        ("unlearned start->goal pairs", ", ".join(summary["failed_pairs"]) or "none"),
+        ("final policy solves, from area centres", f"{summary['policy_success_fraction']:.2f}"),
+    ]
+
+
+def episode_start(case=None, start=None, goal=None):
+    """``(start area or None, goal corner or None)`` of one episode to show (``ferl animate``), from a
+    ``case`` such as ``"S->NE"`` or from a ``start`` area and a ``goal`` corner (any case of letters);
+    ``ValueError`` naming what is wrong."""
+    if case is not None and (start is not None or goal is not None):
+        raise ValueError("give either --case or --start/--goal, not both")
+    if case is not None:
+        parts = case.split("->")
+        if len(parts) != 2:
+            raise ValueError(f"--case must look like S->NE (start area->goal corner), got {case!r}")
+        start, goal = (p.strip() for p in parts)
+    if start is not None and start.upper() not in START_AREAS:
+        raise ValueError(f"unknown start area {start!r} (choose from {', '.join(START_AREAS)})")
+    if goal is not None and goal.upper() not in CORNERS:
+        raise ValueError(f"unknown goal corner {goal!r} (choose from {', '.join(CORNERS)})")
+    return (start.upper() if start else None), (goal.upper() if goal else None)
+
+
+def reset_options(env, start) -> dict:
+    """The options of ``env.reset`` for the episode ``start`` (:func:`episode_start`): the pose at the
+    centre of the start area facing its outer wall, and the goal corner; ``{}``: random, as in learning."""
+    area, corner = start
+    options = {}
+    if area is not None:
+        x, y = start_area_centre(env.unwrapped.world, area)
+        options["pose"] = (x, y, FACING_WALL[area])
+    if corner is not None:
+        options["goal"] = corner
+    return options
+
+
+def describe_episode(env, start) -> str:
+    """Where the episode ``start`` (:func:`episode_start`) of ``env``, played, began and went."""
+    area = start[0]
+    where = f"the centre of start area {area}, facing the wall" if area else "a random start"
+    return f"from {where} to goal {CORNERS[int(env.unwrapped.goal)]}"
+
+
+def benchmark_cases(task, values) -> list[tuple[str, int, dict]]:
+    """``ferl bench``: 20 episodes with each number of goals of ``values["goals"]`` (default: the fewest and
+    the most, 1 and 4); the whole step is timed: camera, proximity sensors, kinematics and learning."""
+    goals = values.get("goals") or (min(_GOAL_COUNTS), max(_GOAL_COUNTS))
+    return [(f"robot, {g} goal{'s' * (g > 1)}", 20, {"n_goals": g}) for g in goals]
+
+
+#: The numbers of goals G that the environment takes (1 to the number of corners).
+_GOAL_COUNTS = tuple(range(1, len(CORNERS) + 1))
+
+
 def setting(config: dict) -> tuple:
     """The number of goals, ``(n_goals,)`` (the environment's default when the run did not record it)."""
     default = RobotWorldConfig.n_goals

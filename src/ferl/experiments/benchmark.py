@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from ferl import methods as methods_
+from ferl import tasks
 from ferl.agents.sarsa import SarsaLambda
 from ferl.approximators.base import PAPER_WEIGHT_INIT_STD
 from ferl.engine import run as run_engine
@@ -24,6 +25,8 @@ from ferl.experiments.config import METHODS, resolve_config
 from ferl.experiments.train import make_agent
 
 WARMUP_EPISODES = 2
+#: ``ferl bench --task frozenlake``: the Python loop on a user's environment, and its episodes.
+FROZEN_LAKE, FROZEN_LAKE_EPISODES = "frozenlake", 3000
 
 
 def benchmark_engine(task, method, episodes, seed=0, dtype="float64", env_kwargs=None):
@@ -51,18 +54,17 @@ def benchmark_engine(task, method, episodes, seed=0, dtype="float64", env_kwargs
     }
 
 
-def benchmark_gridworld(episodes=3000, seed=0, methods=METHODS, dtype="float64"):
-    """Time ``episodes`` learning episodes of each method on the digit floor (after a compiling warm-up)."""
-    return [benchmark_engine("gridworld", m, episodes, seed, dtype) for m in methods]
+def benchmark_task(task, episodes, seed=0, methods=METHODS, dtype="float64", env_kwargs=None):
+    """:func:`benchmark_engine` of each of ``methods`` on ``task`` (a name of ``ferl.tasks.TASKS``)."""
+    return [benchmark_engine(task, m, episodes, seed, dtype, env_kwargs=env_kwargs) for m in methods]
 
 
-def benchmark_robot(episodes=20, seed=0, methods=METHODS, dtype="float64", n_goals=4):
-    """Time ``episodes`` learning episodes of each method on the robot task with ``n_goals`` goals.
-
-    The whole step is timed: camera, proximity sensors, kinematics and learning.
-    """
-    kw = {"n_goals": n_goals}
-    return [benchmark_engine("robot", m, episodes, seed, dtype, env_kwargs=kw) for m in methods]
+def benchmark_cases(task, values=None) -> list[tuple[str, int, dict]]:
+    """What ``ferl bench`` times of ``task``: ``(label, episodes, env_kwargs)`` per case, from the task's
+    evaluation module (``benchmark_cases``); ``values``: ``{flag: [value, ...]}`` of its int options with
+    choices, those not given taking the cases' own."""
+    spec = tasks.task(task)
+    return spec.evaluation_module.benchmark_cases(spec, dict(values or {}))
 
 
 class _EnvClock(gym.Wrapper):
@@ -101,7 +103,7 @@ def _frozen_lake_agent(method, seed):
     return SarsaLambda(q, alpha=alpha, gamma=0.96, lam=0.8, tau0=0.5, tauk=0.01, seed=seed + 1)
 
 
-def benchmark_frozen_lake(method="scaled-ferl", episodes=3000, seed=0):
+def benchmark_frozen_lake(method="scaled-ferl", episodes=FROZEN_LAKE_EPISODES, seed=0):
     """Time ``SarsaLambda.learn`` on :func:`one_hot_frozen_lake` (the Python loop) after a compiling warm-up.
 
     ``env_seconds`` is the time inside the environment's ``reset`` and ``step`` (the one-hot wrapper
@@ -120,7 +122,7 @@ def benchmark_frozen_lake(method="scaled-ferl", episodes=3000, seed=0):
     steps = sum(r["steps"] for r in records)
     agent_seconds = seconds - env.seconds
     return {
-        "task": "frozenlake",
+        "task": FROZEN_LAKE,
         "method": method,
         "steps": steps,
         "seconds": seconds,
