@@ -45,8 +45,9 @@ def test_the_old_names_of_config_and_train_read_the_table():
     assert config.GAMMA == {"gridworld": 0.96, "robot": 0.98}
     assert config.DEFAULT_EPISODES == {"gridworld": 10_000, "robot": 2_000}
     assert config.ALWAYS_RECORDED == {"gridworld": (), "robot": ("n_goals",)}
-    assert config.GRIDWORLD_DEFAULT_TAUK == 0.01
-    assert config.ROBOT_TAUK == {name: tasks.task("robot").default_tauk(name) for name in METHODS}
+    assert {tasks.task("gridworld").default_tauk(name) for name in METHODS} == {0.01}  # Table 1
+    robot_tauk = {name: tasks.task("robot").default_tauk(name) for name in METHODS}
+    assert robot_tauk == {name: 0.01 if name.startswith("scaled-") else 0.002 for name in METHODS}
     assert ENV_IDS == {"gridworld": "ferl/DigitFloor-v0", "robot": "ferl/VisualNavigation-v0"}
     assert runner.ROBOT_RECORD_KEYS == ("goal", "collisions", "start_area")
 

@@ -30,6 +30,7 @@ import dataclasses
 import inspect
 from dataclasses import dataclass
 from importlib import import_module
+from pathlib import Path
 
 
 def load(ref: str):
@@ -83,7 +84,7 @@ class Task:
     cli_options: tuple[TaskOption, ...] = ()
     # --- how the CLI and reports show the task --------------------------------------------------------
     title: str = ""  # the task in words
-    summary: str = ""  # one sentence for ``ferl train TASK --help``
+    summary: str = ""  # the sentence of ``ferl train TASK --help``
     setting_headers: tuple[str, ...] = ("τ0", "τk")  # table headers of the entries of the study setting
     #: The per-episode column of the reports' learning curves, its axis label and whether on a log axis.
     curve_column: str = "reward"
@@ -159,10 +160,13 @@ _TABLE = (
         cli_options=(
             TaskOption("images-per-state", "images_per_state", "Images per digit, as in the paper.",
                        default=20),
-            TaskOption("mnist", "mnist_path", "MNIST IDX directory/file or mnist.npz.", type=str,
-                       show_default="$FERL_MNIST, else the first 1000 MNIST training images of ferl"),
+            TaskOption("mnist", "mnist_path", "MNIST IDX directory/file or mnist.npz.", type=Path,
+                       show_default="$FERL_MNIST, else the first 1000 MNIST training images shipped "
+                                    "with ferl"),
         ),
-        title="digit floor", summary="The digit floor gridworld (section 2.4)", reward_reaches_one=True,
+        title="digit floor",
+        summary="The digit floor gridworld (section 2.4) with the Table 1 settings of METHOD.",
+        reward_reaches_one=True,
         paper_sections=("ferl.analysis.figure4:figure4_section", "ferl.analysis.figure4:success_section",
                         "ferl.analysis.figure5:figure5_section", "ferl.analysis.figure6:figure6_section"),
         paper_figures="Figures 4-6",
@@ -182,7 +186,9 @@ _TABLE = (
             TaskOption("collision-rule", "collision_rule", "Slide along walls and blocks, or stay in place.",
                        type=str, default="slide", choices=("slide", "stay")),
         ),
-        title="robot navigation", summary="The robot visual navigation task (section 2.5) with G goals",
+        title="robot navigation",
+        summary="The robot visual navigation task (section 2.5) with G goals and the paper's settings of "
+                "METHOD.",
         setting_headers=("goals",), curve_column="steps", curve_label="steps to goal", curve_log_scale=True,
         paper_sections=("ferl.analysis.figure7:figure7_section", "ferl.analysis.figure8:figure8_section",
                         "ferl.analysis.figure9:figure9_section"),

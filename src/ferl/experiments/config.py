@@ -42,9 +42,7 @@ DTYPES = ("float64", "float32")
 GAMMA = {name: t.gamma for name, t in tasks_.TASKS.items()}
 LAMBDA = 0.8
 HIDDEN = 20
-ROBOT_TAUK = {name: tasks_.task("robot").default_tauk(name) for name in METHODS}
 DEFAULT_TAU0 = 0.5
-GRIDWORLD_DEFAULT_TAUK = tasks_.task("gridworld").tauk  # the same for every method
 DEFAULT_EPISODES = {name: t.default_episodes for name, t in tasks_.TASKS.items()}
 #: The most episodes one run may have: far beyond any study (the paper's longest is below 10^5), and
 #: small enough that episode numbers and step totals stay exact in int64 and float64.
@@ -151,7 +149,7 @@ SETTINGS = {
 }
 
 
-def resolve_config(task: str, method: str, **settings) -> RunConfig:
+def resolve_config(task: str, method: str, **settings: object) -> RunConfig:
     """Fill in the paper's settings for ``task`` and ``method`` and validate every value.
 
     ``settings`` are those of :data:`SETTINGS` (the fields of :class:`RunConfig` but ``task`` and
