@@ -23,8 +23,8 @@ The arithmetic is the same algorithm in another order, so the parameters agree w
 rounding (~1e-14 after a whole run), not bit for bit; the episodes (the per-episode steps and rewards of a
 learning run) are those of the row traces, which the tests check over whole runs of every method.
 
-Made for :func:`ferl.engine.loops.digit_floor.run_digit_floor`, which declares each state's key (its floor cell)
-before the learner sums it (:func:`ferl.agents.traces.declare`). The conditions (:func:`applies`):
+Made for the digit floor's loop (``ferl.engine.loops.digit_floor``), which declares each state's key (its
+floor cell) before the learner sums it (:func:`ferl.agents.traces.declare`). The conditions (:func:`applies`):
 accumulating traces (replacing ones set rows, which per-state sums cannot express), gamma * lambda > 0
 (Sarsa(0) resets the traces at every step), binary states, and folded traces (an episode boundary) at the
 start.
