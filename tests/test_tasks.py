@@ -49,7 +49,7 @@ def test_the_old_names_of_config_and_train_read_the_table():
     robot_tauk = {name: tasks.task("robot").default_tauk(name) for name in METHODS}
     assert robot_tauk == {name: 0.01 if name.startswith("scaled-") else 0.002 for name in METHODS}
     assert ENV_IDS == {"gridworld": "ferl/DigitFloor-v0", "robot": "ferl/VisualNavigation-v0"}
-    assert runner.ROBOT_RECORD_KEYS == ("goal", "collisions", "start_area")
+    assert tasks.task("robot").record_keys == ("goal", "collisions", "start_area")
 
 
 @pytest.mark.parametrize(

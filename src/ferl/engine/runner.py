@@ -22,8 +22,6 @@ from ferl.tasks import TASKS, load, task_of_env
 from ferl.wrappers import neutral_step_limit
 
 RECORD_KEYS = ("episode", "reward", "steps", "tau")
-#: The robot task's further records (integer codes and counts): ``Task.record_keys`` of ``ferl.tasks``.
-ROBOT_RECORD_KEYS = TASKS["robot"].record_keys
 #: The dtype of each record: episode and step counts, and every task's own records (codes, counts), are
 #: integers.
 RECORD_DTYPES = {
