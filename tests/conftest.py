@@ -7,6 +7,8 @@ environment seed matters). It lets the learner be checked on a problem small eno
 
 from __future__ import annotations
 
+import os
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -106,3 +108,165 @@ def row_traces(monkeypatch):
     from ferl.engine import runner
 
     monkeypatch.setattr(runner, "IMAGE_TRACES", False)
+
+
+# --- How the suite runs: in parallel, each Numba specialization compiled once, a quick tier -------------
+#
+# ``python -m pytest`` runs the tests on one xdist worker per CPU (at most MAX_WORKERS) when pytest-xdist is
+# installed (the ``test`` extra) and no ``-n`` is given; ``-n 0`` or ``-p no:xdist`` runs them in one process.
+# Distribution is ``loadgroup``: the tests of one ``xdist_group`` (GROUPS below) run on one worker, one after
+# another. ``compile_once`` makes a worker that needs a kernel specialization that another worker is
+# compiling wait for it and load it from the cache instead of compiling it too.
+
+MAX_WORKERS = 8
+
+
+def _worker_count():
+    env = os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS")
+    if env:
+        return int(env)
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return max(1, min(cpus, MAX_WORKERS))
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist's own, which turns -n into workers
+def pytest_cmdline_main(config):
+    if not config.pluginmanager.hasplugin("xdist") or hasattr(config, "workerinput"):
+        return
+    option = config.option
+    serial = option.usepdb or option.collectonly or getattr(option, "trace", False)
+    if option.numprocesses is None and not getattr(option, "tx", None) and not serial:
+        option.numprocesses = _worker_count()
+    if option.dist == "no" and option.numprocesses:
+        option.dist = "loadgroup"
+        option.loadscopereorder = False  # hand out the groups in the order of pytest_collection_modifyitems
+
+
+def pytest_configure(config):
+    import compile_once
+
+    compile_once.install()
+
+
+#: Tests left out of the quick tier (``pytest -m "not slow"``): those that take a second or more on a warm
+#: compile cache, start processes, or compile an episode loop (tens of seconds each on a cold cache, which
+#: an edit of any kernel source makes). By file: every test of the file (``None``) or the named test
+#: functions. A new slow test can also carry ``@pytest.mark.slow`` itself.
+SLOW = {
+    "agents/test_forward_cache.py": None,
+    "agents/test_image_traces.py": {
+        "test_same_learning_as_the_row_traces",
+        "test_same_learning_in_float32",
+        "test_a_reset_mid_walk_sums_s_t_from_its_own_copy",
+    },
+    "agents/test_learn_frozen.py": None,
+    "agents/test_new_methods_learn.py": {"test_engine_equals_learn", "test_engine_equals_learn_in_float32"},
+    "agents/test_sarsa.py": {
+        "test_learner_and_approximator_share_the_input_weights",
+        "test_softmax_frequencies",
+        "test_replacing_traces_oracle_toy_mdp",
+    },
+    "analysis/test_animate.py": None,
+    "analysis/test_evaluate.py": None,
+    "analysis/test_report.py": None,
+    "analysis/test_report_methods.py": None,
+    "analysis/test_robot_paths.py": None,
+    "approximators/test_expected_energy.py": {"test_float32"},
+    "approximators/test_neural_net.py": {"test_new_activations_gradient_against_finite_differences"},
+    "benchmarks_smoke/test_bench_smoke.py": None,
+    "engine/test_engine_equivalence.py": None,
+    "engine/test_float32.py": None,
+    "engine/test_golden_runs.py": None,
+    "engine/test_pure_python.py": None,
+    "engine/test_robot_engine.py": None,
+    "experiments/test_episode_format.py": None,
+    "experiments/test_resume.py": None,
+    "experiments/test_sweep.py": None,
+    "experiments/test_sweep_select.py": None,
+    "experiments/test_sweep_variants.py": {"test_cli_sweep_of_variants_and_its_sensitivity_table"},
+    "experiments/test_train.py": None,
+    "experiments/test_workers.py": None,
+    "test_cli.py": {
+        "test_train_gridworld_smoke",
+        "test_train_trace_type_and_weight_init_reading",
+        "test_train_says_when_it_compiles_the_loop_and_only_then",
+    },
+    "test_cli_methods.py": None,
+    "test_cli_reliability.py": None,
+    "test_compiled.py": {
+        "test_editing_a_called_kernel_in_another_file_recompiles_its_caller",
+        "test_on_compile_is_called_once_on_a_compile_and_not_on_a_cache_load",
+    },
+    "test_examples.py": None,
+}
+
+#: Tests that stop or kill real sweeps and check how fast they go: one xdist group, so that they run one
+#: after another on one worker (each starts a driver and two worker processes of its own).
+SIGNAL_TESTS = {
+    "experiments/test_workers.py": None,
+    "experiments/test_sweep.py": {
+        "test_sigkill_and_resume_gives_the_uninterrupted_results",
+        "test_sigterm_to_the_driver_stops_the_workers_and_keeps_finished_runs",
+    },
+}
+
+#: Files whose tests share an expensive module- or session-scoped fixture (a sweep, a trained run): one
+#: xdist group each (by the group's name), so that the fixture is built once, not once per worker.
+FIXTURE_GROUPS = {
+    "analysis/test_animate.py": "tiny-robot-run",  # tiny_robot_run of analysis/conftest.py
+    "analysis/test_evaluate.py": "tiny-robot-run",
+    "analysis/test_report.py": "analysis/test_report.py",
+    "analysis/test_report_methods.py": "analysis/test_report_methods.py",
+    "analysis/test_robot_paths.py": "analysis/test_robot_paths.py",
+    "benchmarks_smoke/test_bench_smoke.py": "benchmarks_smoke/test_bench_smoke.py",
+    "experiments/test_episode_format.py": "experiments/test_episode_format.py",
+    "experiments/test_resume.py": "experiments/test_resume.py",
+    "experiments/test_sweep.py": "experiments/test_sweep.py",
+    "experiments/test_train.py": "experiments/test_train.py",
+}
+
+#: Tests that compile the most distinct episode loops, first in the run (after the golden runs, which
+#: compile one loop each for every method on both tasks): both workers compile different loops at once,
+#: and the tests after them, and the processes that they start, find them in the cache.
+COMPILE_FIRST = (
+    "engine/test_golden_runs.py",
+    "agents/test_new_methods_learn.py",
+    "engine/test_float32.py",
+    "benchmarks_smoke/test_bench_smoke.py",
+    "agents/test_image_traces.py",
+    "engine/test_robot_engine.py",
+    "agents/test_sarsa.py",
+    "analysis/test_animate.py",
+)
+
+TESTS_DIR = os.path.dirname(os.path.abspath(__file__))
+
+
+def _where(item):
+    """(path of the item's file relative to tests/, its test function's name)."""
+    path = os.path.relpath(str(item.path), TESTS_DIR).replace(os.sep, "/")
+    return path, getattr(item, "originalname", None) or item.name.split("[")[0]
+
+
+def _listed(table, path, name):
+    return path in table and (table[path] is None or name in table[path])
+
+
+def pytest_collection_modifyitems(config, items):
+    order = {path: i for i, path in enumerate(COMPILE_FIRST)}
+    for item in items:
+        path, name = _where(item)
+        if _listed(SLOW, path, name):
+            item.add_marker(pytest.mark.slow)
+        if not any(m.name == "xdist_group" for m in item.iter_markers()):
+            if _listed(SIGNAL_TESTS, path, name):
+                item.add_marker(pytest.mark.xdist_group("signals"))
+            elif path in FIXTURE_GROUPS:
+                item.add_marker(pytest.mark.xdist_group(FIXTURE_GROUPS[path]))
+        item.stash[_RANK] = (order.get(path, len(order)), 1 if _listed(SIGNAL_TESTS, path, name) else 0)
+    # Compile-heavy files first, the signal group after the others (the loops it runs are compiled by then);
+    # the order within a file is kept (a stable sort).
+    items.sort(key=lambda item: item.stash[_RANK])
+
+
+_RANK = pytest.StashKey[tuple]()
