@@ -149,22 +149,31 @@ def pytest_configure(config):
 
 
 #: Tests left out of the quick tier (``pytest -m "not slow"``): those that take a second or more on a warm
-#: compile cache, start processes, or compile an episode loop (tens of seconds each on a cold cache, which
-#: an edit of any kernel source makes). By file: every test of the file (``None``) or the named test
+#: compile cache, start processes, or compile an episode loop of their own (5-60 s each on a cold cache,
+#: which an edit of any kernel source makes). By file: every test of the file (``None``) or the named test
 #: functions. A new slow test can also carry ``@pytest.mark.slow`` itself.
 SLOW = {
     "agents/test_forward_cache.py": None,
     "agents/test_image_traces.py": {
         "test_same_learning_as_the_row_traces",
+        "test_same_learning_with_many_folds_per_episode",
+        "test_same_learning_with_truncated_episodes",
         "test_same_learning_in_float32",
         "test_a_reset_mid_walk_sums_s_t_from_its_own_copy",
     },
     "agents/test_learn_frozen.py": None,
-    "agents/test_new_methods_learn.py": {"test_engine_equals_learn", "test_engine_equals_learn_in_float32"},
+    "agents/test_new_methods_learn.py": {
+        "test_engine_equals_learn",
+        "test_engine_equals_learn_in_float32",
+        "test_engine_equals_learn_with_a_learned_scale",
+        "test_methods_differ",
+    },
     "agents/test_sarsa.py": {
         "test_learner_and_approximator_share_the_input_weights",
         "test_softmax_frequencies",
         "test_replacing_traces_oracle_toy_mdp",
+        "test_replacing_traces_oracle_many_folds",
+        "test_replacing_traces_oracle_digit_floor",
     },
     "analysis/test_animate.py": None,
     "analysis/test_evaluate.py": None,
@@ -175,6 +184,10 @@ SLOW = {
     "approximators/test_neural_net.py": {"test_new_activations_gradient_against_finite_differences"},
     "benchmarks_smoke/test_bench_smoke.py": None,
     "engine/test_engine_equivalence.py": None,
+    "engine/test_engine_wrappers.py": {
+        "test_an_observation_wrapper_on_the_robot_task_is_what_learn_sees",
+        "test_the_robot_task_behind_statistics_learns_as_in_the_compiled_loop",
+    },
     "engine/test_float32.py": None,
     "engine/test_golden_runs.py": None,
     "engine/test_pure_python.py": None,
@@ -190,6 +203,7 @@ SLOW = {
         "test_train_gridworld_smoke",
         "test_train_trace_type_and_weight_init_reading",
         "test_train_says_when_it_compiles_the_loop_and_only_then",
+        "test_bench_robot_and_bad_goals",
     },
     "test_cli_methods.py": None,
     "test_cli_reliability.py": None,
