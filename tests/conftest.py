@@ -195,6 +195,8 @@ SLOW = {
     "experiments/test_episode_format.py": None,
     "experiments/test_resume.py": None,
     "experiments/test_sweep.py": None,
+    "experiments/test_sweep_backends.py": None,
+    "experiments/test_sweep_cli.py": None,
     "experiments/test_sweep_select.py": None,
     "experiments/test_sweep_variants.py": {"test_cli_sweep_of_variants_and_its_sensitivity_table"},
     "experiments/test_train.py": None,
@@ -212,13 +214,14 @@ SLOW = {
         "test_on_compile_is_called_once_on_a_compile_and_not_on_a_cache_load",
     },
     "test_examples.py": None,
+    "test_toy_task.py": None,
 }
 
 #: Tests that stop or kill real sweeps and check how fast they go: one xdist group, so that they run one
 #: after another on one worker (each starts a driver and two worker processes of its own).
 SIGNAL_TESTS = {
     "experiments/test_workers.py": None,
-    "experiments/test_sweep.py": {
+    "experiments/test_sweep_backends.py": {
         "test_sigkill_and_resume_gives_the_uninterrupted_results",
         "test_sigterm_to_the_driver_stops_the_workers_and_keeps_finished_runs",
     },
@@ -235,7 +238,10 @@ FIXTURE_GROUPS = {
     "benchmarks_smoke/test_bench_smoke.py": "benchmarks_smoke/test_bench_smoke.py",
     "experiments/test_episode_format.py": "experiments/test_episode_format.py",
     "experiments/test_resume.py": "experiments/test_resume.py",
-    "experiments/test_sweep.py": "experiments/test_sweep.py",
+    # the session fixture ``reference`` of experiments/conftest.py, a tiny sweep
+    "experiments/test_sweep.py": "reference-sweep",
+    "experiments/test_sweep_backends.py": "reference-sweep",
+    "experiments/test_sweep_cli.py": "reference-sweep",
     "experiments/test_train.py": "experiments/test_train.py",
 }
 
