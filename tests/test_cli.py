@@ -5,6 +5,7 @@ import json
 import os
 import signal
 import time
+from types import SimpleNamespace
 
 import pytest
 from typer.testing import CliRunner
@@ -213,13 +214,13 @@ def test_train_says_when_it_compiles_the_loop_and_only_then(tmp_path, monkeypatc
     real = runner._compiled_loop
 
     def loop_with_a_fresh_compile(env):
-        chunk, steps = real(env)
+        module, steps = real(env)  # the task's compiled-loop module
 
         def compiling_chunk(*chunk_args):
             njit(lambda x: x + 1)(1)  # a new function: Numba compiles it
-            return chunk(*chunk_args)
+            return module.run_chunk(*chunk_args)
 
-        return compiling_chunk, steps
+        return SimpleNamespace(**{**vars(module), "run_chunk": compiling_chunk}), steps
 
     monkeypatch.setattr(runner, "_compiled_loop", loop_with_a_fresh_compile)
     cold = invoke(*args, str(tmp_path / "c"))

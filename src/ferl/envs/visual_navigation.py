@@ -447,6 +447,7 @@ def record_episode(
     }
 
 
-def observation_size(**options) -> int:
-    """N_s of ``gym.make("ferl/VisualNavigation-v0", **options)``: 738 * (5 + G) + 3 with G goals."""
-    return int(RobotWorldConfig(**options).obs_size)
+def observation_size(n_goals: int = RobotWorldConfig.n_goals, **options) -> int:
+    """N_s of ``gym.make("ferl/VisualNavigation-v0", n_goals=G, ...)``: 738 * (5 + G) + 3; the other options
+    (and those of ``gym.make`` itself, such as ``max_episode_steps``) do not change it."""
+    return int(RobotWorldConfig(n_goals=n_goals).obs_size)
