@@ -136,7 +136,8 @@ def overview_section(runs, problems):
     without = [t.title for t in tasks.TASKS.values() if t.paper_sections and t not in with_runs]
     if with_runs and without:
         shown = " and ".join(f"{t.title} ({t.paper_figures})" for t in with_runs)
-        text.append(f"Only the {shown} sections: {', '.join(without)} has no runs here.")
+        missing = "the other task has" if len(without) == 1 else f"{', '.join(without)} have"
+        text.append(f"Only the {shown} sections: {missing} no runs here.")
     text.append(
         f"The paper has {pv.GRID_RUNS.value} gridworld runs per method and schedule (3 x 9 schedules) "
         f"and {pv.ROBOT_RUNS.value} robot runs per method and goal setting."
