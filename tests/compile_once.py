@@ -9,10 +9,9 @@ that specialization, then load what it saved, instead of compiling it too.
 
 How: a cache miss takes an exclusive lock (``flock``) named after the function's cache index and the
 signature, looks in the cache again (another process may have saved it meanwhile), and keeps the lock while
-it compiles; saving the result, or a failed compile, releases it. Saving also holds a lock on the function's
-index, so that two processes adding different specializations of one function both keep theirs (Numba's own
-save reads, extends and rewrites the index, and two at once can drop one). A lock waits at most
-:data:`WAIT_SECONDS`, then compiles anyway: never slower than no lock, except for that wait.
+it compiles; saving the result, or a failed compile, releases it. (Two processes saving specializations of
+one function at once are serialised by ``ferl.compiled.PackageCache.save_overload`` itself.) A lock waits
+at most :data:`WAIT_SECONDS`, then compiles anyway: never slower than no lock, except for that wait.
 
 Only processes that import this module (the pytest workers, through ``tests/conftest.py``) take the locks;
 commands that tests start in a subprocess use the cache as they always do. Nothing here changes what is
@@ -108,13 +107,9 @@ def install() -> None:
         return None  # compile, holding the lock until save_overload
 
     def save_overload(self, sig, data):
-        index = _lock_path(self, "index")
-        took = _acquire(index)
         try:
             save(self, sig, data)
         finally:
-            if took:
-                _release(index)
             path = _lock_path(self, str(sig))
             locks = _compiling.get(id(self), [])
             if path in locks:
